@@ -1,0 +1,47 @@
+"""HDF5 output through py-pde's :class:`pde.FileStorage`.
+
+Each stored state is the FieldCollection [eps, v] on the scene's grid (py-pde
+keeps the grid, hence the coordinates in m, in the file). The file's attributes
+also hold ``scene_toml`` (the scene that produced it), ``versions`` (package
+versions), ``units`` and ``created``; a run that stopped early adds
+``stop_reason``.
+"""
+
+from __future__ import annotations
+
+import datetime
+import importlib.metadata
+import platform
+from pathlib import Path
+
+import pde
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and of the packages a result depends on."""
+    out = {"python": platform.python_version()}
+    for name in ("pde_powder", "py-pde", "numba", "numpy", "scipy", "h5py"):
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = "unknown"
+    return out
+
+
+def open_output(path: str | Path, scene_toml: str) -> pde.FileStorage:
+    """A FileStorage that truncates ``path`` and records the scene and versions."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    info = {
+        "scene_toml": scene_toml,
+        "versions": package_versions(),
+        "units": "SI: coordinates m, time s, v m/s, eps dimensionless",
+        "fields": ["eps", "v"],
+        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(),
+    }
+    return pde.FileStorage(str(path), info=info, write_mode="truncate")
+
+
+def read_output(path: str | Path) -> pde.FileStorage:
+    """Open an output file read-only."""
+    return pde.FileStorage(str(path), write_mode="read_only")

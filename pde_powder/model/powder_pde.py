@@ -1,0 +1,212 @@
+"""py-pde PDE class for dense compressible powder (or Newtonian) flow.
+
+State: FieldCollection [eps (ScalarField), v (VectorField, m/s)] on a 3D
+:class:`pde.CartesianGrid` spanning [0, W] x [0, L] x [0, H] (m).
+
+The evolution rate is the fused finite-volume kernel of
+:mod:`pde_powder.physics.fv_kernel` (numba, cached on disk), with its numpy
+twin as :meth:`PowderFlowPDE.evolution_rate`. Boundary conditions are py-pde
+BC objects of :mod:`pde_powder.boundaries`; the kernel reads their
+``kernel_code`` so the wall waveform is evaluated inside the compiled rate and
+nothing here hard-codes which wall moves.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numba
+import numpy as np
+import pde
+from pde import CartesianGrid, FieldCollection, ScalarField, VectorField
+from pde.pdes.base import PDEBase
+
+from ..boundaries import bc_data_for_wall
+from ..boundaries.walls import PowderWallBC
+from ..physics import fv_kernel as K
+from ..physics.rheology import dpressure_deps_np, frictional_viscosities_np
+
+SIDES = ("x_lo", "x_hi", "y_lo", "y_hi", "z_lo", "z_hi")
+PYPDE_SIDE = {"x_lo": "x-", "x_hi": "x+", "y_lo": "y-", "y_hi": "y+", "z_lo": "z-", "z_hi": "z+"}
+
+
+def make_grid(scene) -> CartesianGrid:
+    """Cartesian grid of a scene: bounds [0, size_a] (m), cells, periodic axes."""
+    bounds = [(0.0, float(s)) for s in scene.box.size]
+    return CartesianGrid(bounds, list(scene.grid.cells), periodic=list(scene.periodic))
+
+
+def pack_material(material) -> np.ndarray:
+    """Material parameters as the float vector the kernel reads (see fv_kernel MAT_*)."""
+    mat = np.zeros(K.MAT_SIZE)
+    mat[K.MAT_RHO_S] = material.rho_s
+    if material.kind == "powder":
+        mat[K.MAT_KIND] = K.KIND_POWDER
+        mat[K.MAT_FR] = material.Fr
+        mat[K.MAT_EPS_MIN] = material.eps_min
+        mat[K.MAT_EPS_MAX] = material.eps_max
+        mat[K.MAT_ETA] = material.eta
+        mat[K.MAT_P] = material.p
+        mat[K.MAT_DELTA] = material.delta
+        mat[K.MAT_SIN_PHI] = math.sin(math.radians(material.phi_deg))
+        mat[K.MAT_GDOT_MIN] = material.gdot_min
+        mat[K.MAT_MU_CAP] = material.mu_cap or 0.0
+    else:
+        mat[K.MAT_KIND] = K.KIND_NEWTONIAN
+        mat[K.MAT_MU_N] = material.mu
+        mat[K.MAT_C] = material.sound_speed
+        mat[K.MAT_EPS0] = material.eps0
+    return mat
+
+
+class PowderFlowPDE(PDEBase):
+    """Continuity + momentum with a frictional (powder) or Newtonian stress.
+
+    Args:
+        material: a scene material (``PowderMaterial`` or ``NewtonianMaterial``)
+        walls: mapping side name (``x_lo`` ... ``z_hi``) -> py-pde BC data for v
+            (use :func:`pde_powder.boundaries.bc_data_for_wall`)
+        gravity: (3,) m/s^2
+        rate (str): implementation behind :meth:`evolution_rate` (py-pde's numpy
+            backend): ``"numba"`` (compiled kernel, default) or ``"numpy"`` (twin)
+    """
+
+    explicit_time_dependence = True
+
+    def __init__(self, material, walls: dict[str, Any], gravity=(0.0, 0.0, -9.81), *,
+                 rate: str = "numba"):
+        super().__init__()
+        self.material = material
+        self.walls = dict(walls)
+        self.gravity = np.array(gravity, dtype=float)
+        if rate not in ("numba", "numpy"):
+            raise ValueError(f"rate = {rate!r}; allowed: 'numba', 'numpy'")
+        self.rate = rate
+        self.mat = pack_material(material)
+        self._codes_cache: dict[Any, tuple] = {}
+
+    @classmethod
+    def from_scene(cls, scene, **kwargs) -> "PowderFlowPDE":
+        """Build the PDE of a scene (material, walls, gravity)."""
+        walls = {side: bc_data_for_wall(getattr(scene.walls, side)) for side in SIDES}
+        return cls(scene.material, walls, scene.gravity, **kwargs)
+
+    # ------------------------------------------------------------------
+    def velocity_bcs(self, grid: CartesianGrid):
+        """py-pde boundary conditions of the velocity on ``grid``."""
+        data = {PYPDE_SIDE[s]: self.walls[s] for s in SIDES}
+        return grid.get_boundary_conditions(data, rank=1)
+
+    def kernel_codes(self, grid: CartesianGrid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(dx, bc_kind, bc_par) arrays for the fused kernel on ``grid``."""
+        key = (grid.shape, tuple(grid.axes_bounds), tuple(grid.periodic))
+        if key not in self._codes_cache:
+            bcs = self.velocity_bcs(grid)
+            kind = np.zeros(6, dtype=np.int64)
+            par = np.zeros((6, 7))
+            par[:, 1] = 1.0
+            par[:, 5] = 1.0
+            for axis, bc_axis in enumerate(bcs):
+                for upper, bc in ((False, bc_axis.low), (True, bc_axis.high)):
+                    side = 2 * axis + int(upper)
+                    if bc.periodic:
+                        kind[side] = K.BC_PERIODIC
+                    elif isinstance(bc, PowderWallBC):
+                        kind[side], par[side] = bc.kernel_code()
+                    else:
+                        raise TypeError(
+                            f"side {SIDES[side]}: {bc!r} is not a pde_powder boundary operator; "
+                            "use moving_wall, no_slip, free_surface or periodic"
+                        )
+            dx = np.array(grid.discretization, dtype=float)
+            self._codes_cache[key] = (dx, kind, par)
+        return self._codes_cache[key]
+
+    def kernel_args(self, grid: CartesianGrid) -> tuple:
+        """All arguments after (state_data, t) of the kernel functions."""
+        dx, kind, par = self.kernel_codes(grid)
+        return dx, self.gravity, self.mat, kind, par
+
+    # ------------------------------------------------------------------
+    def evolution_rate(self, state: FieldCollection, t: float = 0) -> FieldCollection:
+        """d[eps, v]/dt (1/s, m/s^2) evaluated with the implementation ``self.rate``."""
+        args = self.kernel_args(state.grid)
+        if self.rate == "numba":
+            data = K.evolution_rate(state.data, float(t), *args)
+        else:
+            data = K.evolution_rate_np(state.data, float(t), *args)
+        out = state.copy()
+        out.data[...] = data
+        return out
+
+    def make_evolution_rate(self, state: FieldCollection, backend="numba"):
+        """Compiled rhs(state_data, t) for py-pde's numba backend."""
+        dx, gravity, mat, kind, par = self.kernel_args(state.grid)
+
+        @numba.njit
+        def rhs(state_data, t):
+            return K.evolution_rate(state_data, t, dx, gravity, mat, kind, par)
+
+        return rhs
+
+    # ------------------------------------------------------------------
+    def face_fluxes(self, state: FieldCollection, t: float = 0.0):
+        """Face fluxes (fx, fy, fz) of the scheme: component 0 volume-fraction flux
+        (m/s), 1..3 momentum flux (Pa); numpy twin, for diagnostics."""
+        return K.face_fluxes_np(state.data, float(t), *self._flux_args(state.grid))
+
+    def _flux_args(self, grid):
+        dx, gravity, mat, kind, par = self.kernel_args(grid)
+        return dx, mat, kind, par
+
+    def stability_limits(self, state: FieldCollection, t: float = 0.0) -> dict[str, float]:
+        """Explicit step limits (s): advective, acoustic and viscous.
+
+        - advective: 1 / max sum_a |v_a| / dx_a
+        - acoustic: 1 / max (c sqrt(sum_a 1/dx_a^2) + sum_a |v_a|/dx_a), c = sqrt(P'(eps)/rho_s)
+        - viscous: min rho / (2 (kap + 4/3 mu) sum_a 1/dx_a^2) over faces (forward-Euler
+          bound of the diffusion operator); only axes with more than one cell count.
+        """
+        grid = state.grid
+        dx = np.array(grid.discretization)
+        active = np.array([n > 1 for n in grid.shape])
+        inv_dx = np.where(active, 1.0 / dx, 0.0)
+        inv2 = float(np.sum(inv_dx**2))
+        eps = state.data[0]
+        v = state.data[1:]
+        adv_rate = np.max(sum(np.abs(v[a]) * inv_dx[a] for a in range(3)))
+        m = self.material
+        if m.kind == "powder":
+            dp = dpressure_deps_np(eps, m.Fr, m.eps_min, m.eps_max, m.eta, m.p, m.delta)
+        else:
+            dp = np.full_like(eps, m.rho_s * m.sound_speed**2 / m.eps0)
+        c = np.sqrt(np.maximum(dp, 0.0) / m.rho_s)
+        ac_rate = np.max(c * math.sqrt(inv2) + sum(np.abs(v[a]) * inv_dx[a] for a in range(3)))
+        # viscous: largest (kap + 4/3 mu)/rho over faces
+        if m.kind == "powder":
+            rho_min = m.rho_s * float(eps.min())
+            nu_max = max(float(np.max(kap + 4.0 / 3.0 * mu))
+                         for mu, kap in self.face_viscosities(state, t)) / rho_min
+        else:
+            nu_max = 4.0 / 3.0 * m.mu / (m.rho_s * float(eps.min()))
+        limits = {
+            "advective": 1.0 / adv_rate if adv_rate > 0 else math.inf,
+            "acoustic": 1.0 / ac_rate if ac_rate > 0 else math.inf,
+            "viscous": 1.0 / (2.0 * nu_max * inv2) if nu_max > 0 and inv2 > 0 else math.inf,
+        }
+        return limits
+
+    def face_viscosities(self, state: FieldCollection, t: float = 0.0):
+        """[(mu, kap) on x-, y-, z-faces] in Pa s, computed as in the kernel (numpy)."""
+        return K.face_viscosities_np(state.data, float(t), *self._flux_args(state.grid))
+
+    # ------------------------------------------------------------------
+    def mass(self, state: FieldCollection) -> float:
+        """Total solid mass (kg): rho_s * sum(eps) * cell volume."""
+        return float(self.material.rho_s * state.data[0].sum() * float(np.prod(state.grid.discretization)))
+
+    def kinetic_energy(self, state: FieldCollection) -> float:
+        """Total kinetic energy (J)."""
+        rho = self.material.rho_s * state.data[0]
+        return float(0.5 * np.sum(rho * np.sum(state.data[1:] ** 2, axis=0)) * float(np.prod(state.grid.discretization)))

@@ -1,0 +1,35 @@
+"""Declarative scenes: frozen dataclasses, TOML I/O, validation and built-ins.
+
+Pure Python (stdlib only): importing this package never imports numpy,
+numba, py-pde, h5py or matplotlib. All quantities are SI.
+"""
+
+from .builtins import builtin_scene, builtin_scene_data, builtin_scene_names
+from .errors import SceneError
+from .schema import (
+    WALL_SIDE_AXIS,
+    WALL_SIDES,
+    Box,
+    Diagnostics,
+    Grid,
+    Initial,
+    Material,
+    NewtonianMaterial,
+    PowderMaterial,
+    Run,
+    Scene,
+    Wall,
+    Walls,
+    scene_from_dict,
+    scene_to_dict,
+    side_axis,
+)
+from .toml_io import apply_overrides, dict_to_toml, load_scene, scene_from_toml, scene_to_toml
+
+__all__ = [
+    "SceneError", "Scene", "Box", "Grid", "PowderMaterial", "NewtonianMaterial", "Material",
+    "Wall", "Walls", "Initial", "Run", "Diagnostics", "WALL_SIDES", "WALL_SIDE_AXIS",
+    "side_axis", "load_scene", "scene_from_dict", "scene_to_dict", "scene_to_toml",
+    "scene_from_toml", "dict_to_toml", "apply_overrides", "builtin_scene_names",
+    "builtin_scene", "builtin_scene_data",
+]

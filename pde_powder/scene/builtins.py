@@ -1,0 +1,135 @@
+"""Built-in scenes: the device of spec section 4 and its verification cases.
+
+Each scene is kept as the raw dict a TOML file would give, so overrides act
+on it before validation; ``builtin_scene`` validates it.
+"""
+
+from __future__ import annotations
+
+import copy
+
+from .errors import SceneError
+from .schema import Scene, scene_from_dict
+
+V0 = 0.13  #: wall speed amplitude (m/s)
+T = 1.76  #: wall period (s)
+W, L, H = 0.0279, 0.2236, 0.0508  #: box width (x), length (y), height (z) (m)
+
+_DEVICE_TRACKERS = ["mass_drift", "max_speed", "stable_dt", "instability_guard"]
+_GLYCERIN = {"kind": "newtonian"}  # NewtonianMaterial defaults are glycerin
+
+
+def _moving(speed: float, waveform: str = "square") -> dict:
+    return {"kind": "moving", "speed": speed, "direction": [1.0, 0.0, 0.0],
+            "waveform": waveform, "period": T}
+
+
+def _device_walls() -> dict:
+    return {
+        "x_lo": {"kind": "no_slip"}, "x_hi": {"kind": "no_slip"},
+        "y_lo": _moving(+V0), "y_hi": _moving(-V0),
+        "z_lo": {"kind": "no_slip"}, "z_hi": {"kind": "free_surface"},
+    }
+
+
+def _periodic_xz(y_lo: dict, y_hi: dict) -> dict:
+    p = {"kind": "periodic"}
+    return {"x_lo": p, "x_hi": dict(p), "y_lo": y_lo, "y_hi": y_hi, "z_lo": dict(p), "z_hi": dict(p)}
+
+
+_SCENES: dict[str, dict] = {
+    "paper-box": {
+        "name": "paper-box",
+        "description": (
+            "Dense powder in the oscillating shear box of spec section 4: W x L x H = "
+            "2.79 x 22.36 x 5.08 cm on 7 x 56 x 13 cells (about 4 mm). The walls y = 0 and "
+            "y = L slide along x in antiphase (+v0 / -v0) with a square wave, v0 = 13 cm/s, "
+            "T = 1.76 s; x = 0, x = W and the floor z = 0 are no-slip, the top z = H is a flat, "
+            "shear-free free surface. Starts at rest from the hydrostatic eps profile and runs "
+            "one period. The viscosity is capped at mu_cap = 100 Pa s because explicit steppers "
+            "need the cap: uncapped, the explicit viscous step limit is about 2e-7 s where the "
+            "powder flows and far less in the dead zones."
+        ),
+        "gravity": [0.0, 0.0, -9.81],
+        "box": {"size": [W, L, H]},
+        "grid": {"cells": [7, 56, 13]},
+        "material": {"kind": "powder", "mu_cap": 100.0},
+        "walls": _device_walls(),
+        "initial": {"kind": "hydrostatic"},
+        "run": {"t_end": T, "save_every": T / 16, "stepper": "runge-kutta", "cfl": 0.5},
+        "diagnostics": {"trackers": list(_DEVICE_TRACKERS)},
+    },
+    "glycerin-box": {
+        "name": "glycerin-box",
+        "description": (
+            "Glycerin (Newtonian, mu = 1.41 Pa s, rho = 1261 kg/m^3, weakly compressible with "
+            "c = 2.6 m/s) in the same device and walls as 'paper-box' (the paper's STAR-CCM+ "
+            "comparison case), 7 x 56 x 13 cells. Gravity is off: with a flat rigid lid gravity "
+            "only adds a hydrostatic pressure in the incompressible limit, while in this weakly "
+            "compressible model it would compress the fluid by g H / c^2 ~ 7 %. Starts at rest "
+            "with uniform eps = 1 and runs two periods."
+        ),
+        "gravity": [0.0, 0.0, 0.0],
+        "box": {"size": [W, L, H]},
+        "grid": {"cells": [7, 56, 13]},
+        "material": dict(_GLYCERIN),
+        "walls": _device_walls(),
+        "initial": {"kind": "uniform", "eps": 1.0},
+        "run": {"t_end": 2 * T, "save_every": T / 16},
+        "diagnostics": {"trackers": list(_DEVICE_TRACKERS)},
+    },
+    "plates": {
+        "name": "plates",
+        "description": (
+            "Glycerin sheared between the two moving walls only (a 1D check of the wall "
+            "forcing): x and z periodic, y = 0 moves at +v0 and y = L at -v0 along x with a "
+            "square wave (v0 = 13 cm/s, T = 1.76 s); 224 cells across L = 22.36 cm (1 mm). "
+            "No gravity, uniform eps = 1, two periods."
+        ),
+        "gravity": [0.0, 0.0, 0.0],
+        "box": {"size": [W, L, H]},
+        "grid": {"cells": [1, 224, 1]},
+        "material": dict(_GLYCERIN),
+        "walls": _periodic_xz(_moving(+V0), _moving(-V0)),
+        "initial": {"kind": "uniform", "eps": 1.0},
+        "run": {"t_end": 2 * T, "save_every": T / 16},
+        "diagnostics": {"trackers": ["mass_drift", "max_speed", "instability_guard"]},
+    },
+    "stokes": {
+        "name": "stokes",
+        "description": (
+            "Stokes' second problem: glycerin driven by the wall y = 0 oscillating along x as "
+            "v0 cos(2 pi t / T) (v0 = 13 cm/s, T = 1.76 s). The Stokes depth "
+            "d = sqrt(2 nu / omega) is about 0.025 m, so the 0.30 m deep domain (more than "
+            "10 d; no-slip wall at y = L) acts as a half-space; 120 cells (2.5 mm). x and z "
+            "periodic, no gravity, uniform eps = 1, five periods so the start-up transient has "
+            "decayed. Exact periodic state: v_x = v0 exp(-y/d) cos(omega t - y/d)."
+        ),
+        "gravity": [0.0, 0.0, 0.0],
+        "box": {"size": [0.01, 0.30, 0.01]},
+        "grid": {"cells": [1, 120, 1]},
+        "material": dict(_GLYCERIN),
+        "walls": _periodic_xz(_moving(V0, "cosine"), {"kind": "no_slip"}),
+        "initial": {"kind": "uniform", "eps": 1.0},
+        "run": {"t_end": 5 * T, "save_every": T / 16},
+    },
+}
+
+
+def builtin_scene_names() -> list[str]:
+    """Names of the built-in scenes."""
+    return list(_SCENES)
+
+
+def builtin_scene_data(name: str) -> dict:
+    """A fresh copy of the raw (unvalidated) dict of a built-in scene."""
+    try:
+        return copy.deepcopy(_SCENES[name])
+    except KeyError:
+        raise SceneError(f"unknown built-in scene {name!r}; built-ins: "
+                         f"{', '.join(_SCENES)}") from None
+
+
+def builtin_scene(name: str) -> Scene:
+    """The validated built-in scene ``name`` (see ``builtin_scene_names()``)."""
+    return scene_from_dict(builtin_scene_data(name))

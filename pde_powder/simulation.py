@@ -1,0 +1,178 @@
+"""Scene -> grid, state, PDE, stepper, trackers, storage -> run.
+
+Keeps apart what is solved (the scene's PDE), how it is stepped (the stepper
+and its step), when things happen (tracker intervals) and what is recorded
+(trackers and storage). Everything that can be checked is checked before any
+kernel is compiled.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pde import FieldCollection
+from pde.solvers import Controller
+from pde.trackers import ProgressTracker
+
+from .diagnostics import TRACKERS, InstabilityGuard, SimulationUnstable, make_tracker
+from .io import open_output
+from .model import PowderFlowPDE, initial_state, make_grid
+from .scene import Scene, SceneError, scene_to_toml
+from .stepping import choose_dt, make_solver, resolve_stepper
+
+
+@dataclass
+class RunResult:
+    """What a finished run returns.
+
+    Attributes:
+        state: final FieldCollection [eps, v]
+        trackers: name -> tracker (with ``.times`` and ``.values``)
+        dt: the (initial) time step in s
+        limits: stability limits (s) of the initial state
+        wall_time: s spent in the solver loop (including py-pde's stepper compile)
+        info: py-pde controller diagnostics
+        output: path of the HDF5 file, or None
+    """
+
+    state: FieldCollection
+    trackers: dict[str, Any]
+    dt: float
+    limits: dict[str, float]
+    wall_time: float
+    info: dict[str, Any] = field(default_factory=dict)
+    output: Path | None = None
+
+
+class Simulation:
+    """A scene made runnable.
+
+    Args:
+        scene: a validated :class:`~pde_powder.scene.Scene`
+        output: HDF5 path for stored states (None: store nothing)
+        progress: show a progress bar (default: ``scene.diagnostics.progress``)
+        rate: ``"numba"`` or ``"numpy"`` implementation of the rate (numpy: the
+            twin, for tests only)
+    """
+
+    def __init__(self, scene: Scene, output: str | Path | None = None, *,
+                 progress: bool | None = None, rate: str = "numba"):
+        self.scene = scene
+        run = scene.run
+        try:
+            self.stepper = resolve_stepper(run.stepper, run.adaptive)
+            for name in scene.diagnostics.trackers:
+                if name not in TRACKERS:
+                    raise ValueError(
+                        f"diagnostics.trackers: {name!r} is not a registered tracker; "
+                        f"choose from {sorted(TRACKERS)}")
+            self.grid = make_grid(scene)
+            self.pde = PowderFlowPDE.from_scene(scene, rate=rate)
+            self.state0 = initial_state(scene, self.grid)
+        except ValueError as err:
+            raise SceneError(str(err)) from err
+        self._check_initial_state()
+        self.output = Path(output) if output is not None else None
+        self.progress = scene.diagnostics.progress if progress is None else progress
+        self.limits = self.initial_limits()
+        self.dt = self._choose_dt()
+
+    # ------------------------------------------------------------------
+    def _check_initial_state(self) -> None:
+        eps = self.state0.data[0]
+        eps_max = getattr(self.scene.material, "eps_max", math.inf)
+        if not (np.all(eps > 0) and np.all(eps < eps_max)):
+            raise SceneError(
+                f"initial state: eps in [{eps.min():.4g}, {eps.max():.4g}] is outside the "
+                f"allowed range (0, eps_max={eps_max:g})")
+
+    def initial_limits(self) -> dict[str, float]:
+        """Stability limits (s) at t = 0, with the walls' reference speed as |v|."""
+        probe = self.state0.copy()
+        limits = self.pde.stability_limits(probe)
+        v_ref = self.scene.reference_speed
+        if v_ref > 0:
+            active = [n > 1 for n in self.grid.shape]
+            rate = sum(v_ref / d for d, a in zip(self.grid.discretization, active) if a)
+            if rate > 0:
+                limits["advective"] = min(limits["advective"], 1.0 / rate)
+                limits["acoustic"] = 1.0 / (1.0 / limits["acoustic"] + rate)
+        return limits
+
+    def _choose_dt(self) -> float:
+        run = self.scene.run
+        if run.dt is not None:
+            return float(run.dt)
+        return choose_dt(self.limits, self.stepper, run.cfl, sync_interval=run.save_every)
+
+    def tracker_interval(self) -> float:
+        """Interval (s) of diagnostics: divides run.save_every so that the guard runs
+        before every stored state."""
+        save = self.scene.run.save_every
+        every = self.scene.diagnostics.every or save / 10
+        return save / max(1, math.ceil(save / every - 1e-9))
+
+    # ------------------------------------------------------------------
+    def run(self) -> RunResult:
+        """Run to ``run.t_end``; raises SimulationUnstable (output kept) on blow-up."""
+        scene, run = self.scene, self.scene.run
+        interval = self.tracker_interval()
+        trackers = {name: make_tracker(name, self.pde, interval)
+                    for name in scene.diagnostics.trackers}
+        guard = trackers.get("instability_guard")
+        ordered = ([guard] if guard else []) + [t for n, t in trackers.items()
+                                                 if n != "instability_guard"]
+        storage = None
+        if self.output is not None:
+            storage = open_output(self.output, scene_to_toml(scene))
+            ordered.append(storage.tracker(run.save_every))
+        if self.progress:
+            ordered.append(ProgressTracker(interval=max(run.t_end / 200, interval)))
+
+        solver = make_solver(self.stepper, self.pde, backend=run.backend,
+                             adaptive=run.adaptive, tolerance=run.tolerance)
+        controller = Controller(solver, t_range=run.t_end, tracker=ordered)
+        state = self.state0.copy()
+        t0 = time.perf_counter()
+        try:
+            final = controller.run(state, dt=self.dt)
+        finally:
+            wall = time.perf_counter() - t0
+            if storage is not None:
+                failure = guard.failure if guard is not None else None
+                self._finish_output(storage, controller, failure, wall)
+        result = RunResult(state=final if final is not None else state, trackers=trackers,
+                           dt=self.dt, limits=self.limits, wall_time=wall,
+                           info=controller.diagnostics, output=self.output)
+        if guard is not None and guard.failure:
+            where = f"; output so far kept in {self.output}" if self.output else ""
+            raise SimulationUnstable(guard.failure + where)
+        return result
+
+    def _finish_output(self, storage, controller, failure, wall) -> None:
+        info = controller.info
+        meta = {
+            "stop_reason": failure or info.get("stop_reason", "unknown"),
+            "successful": failure is None and bool(info.get("successful", False)),
+            "t_final": info.get("t_final"),
+            "dt": self.dt,
+            "stepper": self.stepper.name,
+            "wall_time_s": wall,
+        }
+        try:
+            if getattr(storage, "_file", None) is not None:
+                for k, v in meta.items():
+                    storage._file.attrs[k] = json.dumps(v)
+        finally:
+            storage.close()
+
+
+def run_scene(scene: Scene, output: str | Path | None = None, **kwargs) -> RunResult:
+    """Build and run a scene in one call (see :class:`Simulation`)."""
+    return Simulation(scene, output, **kwargs).run()

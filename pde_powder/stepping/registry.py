@@ -1,0 +1,76 @@
+"""Registry of steppers selectable by ``run.stepper``.
+
+Every entry maps a scene name onto a py-pde solver class (its registered
+``name``) and says whether it supports adaptive stepping and how far the
+stable step reaches relative to the forward-Euler diffusion bound (the real
+axis of its stability region). Our own steppers register here too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pde.solvers.base import SolverBase
+
+
+@dataclass(frozen=True)
+class StepperSpec:
+    """A selectable stepper.
+
+    Attributes:
+        name: scene name (``run.stepper``)
+        solver: registered py-pde solver name
+        adaptive: whether ``run.adaptive = true`` is supported
+        real_stability: extent of the stability region on the negative real axis
+            divided by 2 (forward Euler: 1, classical RK4: 2.785/2)
+        imag_stability: extent on the imaginary axis (0: undamped waves are
+            unstable, as for forward Euler and Adams-Bashforth 2)
+        description: one line for ``--explain`` and the docs
+    """
+
+    name: str
+    solver: str
+    adaptive: bool
+    real_stability: float
+    imag_stability: float
+    description: str
+
+
+STEPPERS: dict[str, StepperSpec] = {
+    s.name: s
+    for s in (
+        StepperSpec("euler", "euler", True, 1.0, 0.0,
+                    "py-pde forward Euler (1st order); adaptive: Euler with step doubling"),
+        StepperSpec("runge-kutta", "runge-kutta", True, 2.785 / 2, 2.83,
+                    "py-pde classical RK4 (fixed) / Runge-Kutta-Fehlberg 4(5) (adaptive)"),
+        StepperSpec("adams-bashforth", "adams-bashforth", False, 0.5, 0.0,
+                    "py-pde 2-step Adams-Bashforth (2nd order, fixed step)"),
+    )
+}
+"""dict: scene name -> :class:`StepperSpec`"""
+
+
+def resolve_stepper(name: str, adaptive: bool = False) -> StepperSpec:
+    """Look up ``run.stepper``; clear error naming the key and the registered names."""
+    try:
+        spec = STEPPERS[name]
+    except KeyError:
+        raise ValueError(
+            f"run.stepper = {name!r} is not a registered stepper; choose from {sorted(STEPPERS)}"
+        ) from None
+    if adaptive and not spec.adaptive:
+        adaptive_ones = sorted(k for k, s in STEPPERS.items() if s.adaptive)
+        raise ValueError(
+            f"run.adaptive = true is not supported by run.stepper = {name!r}; "
+            f"adaptive steppers: {adaptive_ones}"
+        )
+    return spec
+
+
+def make_solver(spec: StepperSpec, pde, *, backend: str, adaptive: bool, tolerance: float):
+    """Instantiate the py-pde solver of ``spec`` for ``pde``."""
+    cls = SolverBase._subclasses[spec.solver]
+    kwargs = {"backend": backend}
+    if spec.adaptive:
+        kwargs.update(adaptive=adaptive, tolerance=tolerance)
+    return cls(pde, **kwargs)
