@@ -44,4 +44,4 @@ def open_output(path: str | Path, scene_toml: str) -> pde.FileStorage:
 
 def read_output(path: str | Path) -> pde.FileStorage:
     """Open an output file read-only."""
-    return pde.FileStorage(str(path), write_mode="read_only")
+    return pde.FileStorage(str(path), write_mode="readonly")

@@ -1,0 +1,29 @@
+"""Pure kernels on plain arrays: equation of state, rheology, fluxes, references.
+
+No py-pde, no scene objects, no I/O. Each numba kernel has a numpy twin.
+
+Compiled kernels are cached on disk. numba keys its cache on the file of the
+cached function only, so a change in an inlined helper in another file would
+load a stale kernel; the cache therefore lives in a folder named by a hash of
+all sources of this package (``~/.cache/pde_powder/numba-<hash>``, or under
+``$PDE_POWDER_CACHE``), unless ``NUMBA_CACHE_DIR`` is set by the user.
+"""
+
+import hashlib
+import os
+import pathlib
+
+import numba
+
+
+def _configure_numba_cache() -> None:
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    sources = sorted(pathlib.Path(__file__).parent.glob("*.py"))
+    digest = hashlib.sha1(b"".join(p.read_bytes() for p in sources)).hexdigest()[:12]
+    base = os.environ.get("PDE_POWDER_CACHE") or os.path.join(
+        os.path.expanduser("~"), ".cache", "pde_powder")
+    numba.config.CACHE_DIR = os.path.join(base, f"numba-{digest}")
+
+
+_configure_numba_cache()

@@ -72,7 +72,11 @@ def plates_square_wave(y, t, h, U, nu, period):
     u = plates_step_response(y, t, h, U, nu)
     j = 1
     while j * period / 2.0 < t:
-        u = u + (-1) ** j * 2.0 * plates_step_response(y, t - j * period / 2.0, h, U, nu)
+        tau = t - j * period / 2.0
+        # a switch within round-off of t has not diffused yet: use S(y, 0) (the
+        # series would need ~1/sqrt(tau) terms)
+        tau = 0.0 if tau <= 1e-9 * period else tau
+        u = u + (-1) ** j * 2.0 * plates_step_response(y, tau, h, U, nu)
         j += 1
     return u
 
