@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 from pde import FieldCollection
 from pde.solvers import Controller
@@ -25,6 +26,10 @@ from .io import open_output
 from .model import PowderFlowPDE, initial_state, make_grid
 from .scene import Scene, SceneError, scene_to_toml
 from .stepping import choose_dt, make_solver, resolve_stepper
+
+
+PARALLEL_MIN_CELLS = 20_000
+"""int: grids with fewer cells run the kernel on one thread"""
 
 
 @dataclass
@@ -82,6 +87,10 @@ class Simulation:
         self.progress = scene.diagnostics.progress if progress is None else progress
         self.limits = self.initial_limits()
         self.dt = self._choose_dt()
+        # a parallel region costs more than it saves on small grids (and threads
+        # spinning on a shared machine slow everyone down)
+        n_cells = int(np.prod(self.grid.shape))
+        self.threads = 1 if n_cells < PARALLEL_MIN_CELLS else numba.config.NUMBA_NUM_THREADS
 
     # ------------------------------------------------------------------
     def _check_initial_state(self) -> None:
@@ -119,8 +128,12 @@ class Simulation:
         return save / max(1, math.ceil(save / every - 1e-9))
 
     # ------------------------------------------------------------------
-    def run(self) -> RunResult:
-        """Run to ``run.t_end``; raises SimulationUnstable (output kept) on blow-up."""
+    def run(self, extra_trackers=()) -> RunResult:
+        """Run to ``run.t_end``; raises SimulationUnstable (output kept) on blow-up.
+
+        Args:
+            extra_trackers: further py-pde trackers (e.g. ``MemoryStorage().tracker(dt)``)
+        """
         scene, run = self.scene, self.scene.run
         interval = self.tracker_interval()
         trackers = {name: make_tracker(name, self.pde, interval)
@@ -132,6 +145,7 @@ class Simulation:
         if self.output is not None:
             storage = open_output(self.output, scene_to_toml(scene))
             ordered.append(storage.tracker(run.save_every))
+        ordered.extend(extra_trackers)
         if self.progress:
             ordered.append(ProgressTracker(interval=max(run.t_end / 200, interval)))
 
@@ -139,11 +153,14 @@ class Simulation:
                              adaptive=run.adaptive, tolerance=run.tolerance)
         controller = Controller(solver, t_range=run.t_end, tracker=ordered)
         state = self.state0.copy()
+        threads_before = numba.get_num_threads()
+        numba.set_num_threads(self.threads)
         t0 = time.perf_counter()
         try:
             final = controller.run(state, dt=self.dt)
         finally:
             wall = time.perf_counter() - t0
+            numba.set_num_threads(threads_before)
             if storage is not None:
                 failure = guard.failure if guard is not None else None
                 self._finish_output(storage, controller, failure, wall)

@@ -1,0 +1,117 @@
+"""Command line: ``pde-powder scene | run | plot``.
+
+    pde-powder scene NAME                      print a built-in scene as TOML
+    pde-powder scene --list                    list the built-in scenes
+    pde-powder run SCENE [--set KEY=VALUE ...] [--out FILE.h5] [--quiet]
+    pde-powder plot FILE.h5 [--time T] [--out DIR] [--threshold F]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+
+def _cmd_scene(args) -> int:
+    from .scene import builtin_scene, builtin_scene_names, load_scene, scene_to_toml
+
+    if args.list or not args.name:
+        for name in builtin_scene_names():
+            print(f"{name:14s} {builtin_scene(name).description.splitlines()[0]}")
+        return 0
+    print(scene_to_toml(load_scene(args.name, args.set)), end="")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from .scene import load_scene
+
+    scene = load_scene(args.scene, args.set)  # validates before anything compiles
+    from .simulation import Simulation
+
+    out = args.out if args.out is not None else f"{scene.name}.h5"
+    sim = Simulation(scene, out, progress=not args.quiet)
+    if not args.quiet:
+        lim = ", ".join(f"{k} {v:.3g} s" for k, v in sim.limits.items())
+        print(f"scene {scene.name}: grid {sim.grid.shape}, stepper {sim.stepper.name}, "
+              f"dt {sim.dt:.4g} s (limits: {lim})", file=sys.stderr)
+    result = sim.run()
+    summary = {
+        "scene": scene.name,
+        "output": str(out),
+        "grid": list(sim.grid.shape),
+        "dt_s": result.dt,
+        "wall_time_s": round(result.wall_time, 3),
+        "t_final_s": result.info.get("controller", {}).get("t_final"),
+    }
+    for name, tr in result.trackers.items():
+        if tr.values:
+            last = tr.values[-1]
+            summary[name] = last.tolist() if hasattr(last, "tolist") else last
+    print(json.dumps(summary, indent=1, default=str))
+    return 0
+
+
+def _cmd_plot(args) -> int:
+    from .viz import make_all_figures
+
+    out_dir = Path(args.out) if args.out else Path(args.file).with_suffix("")
+    paths = make_all_figures(args.file, out_dir, time=args.time, threshold=args.threshold)
+    for p in paths:
+        print(p)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``pde-powder``."""
+    p = argparse.ArgumentParser(prog="pde-powder", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("scene", help="print a built-in scene as TOML (or --list them)")
+    s.add_argument("name", nargs="?", help="built-in scene name or TOML file")
+    s.add_argument("--list", action="store_true", help="list the built-in scenes")
+    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="dotted-key override, e.g. grid.cells=[14,112,26]")
+    s.set_defaults(func=_cmd_scene)
+
+    r = sub.add_parser("run", help="run a scene file or built-in scene")
+    r.add_argument("scene", help="built-in scene name or TOML file")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="dotted-key override (repeatable), e.g. run.t_end=0.5")
+    r.add_argument("--out", help="HDF5 output file (default: SCENE_NAME.h5)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_cmd_run)
+
+    q = sub.add_parser("plot", help="draw the paper's figures from a stored run")
+    q.add_argument("file", help="HDF5 file written by 'pde-powder run'")
+    q.add_argument("--time", type=float, default=None, help="time (s) to plot (default: last)")
+    q.add_argument("--out", help="output folder (default: next to FILE)")
+    q.add_argument("--threshold", type=float, default=0.05,
+                   help="dead zone: |v| below this fraction of v0 over the last period")
+    q.set_defaults(func=_cmd_plot)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit code (2 for bad input, 3 for an unstable run)."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    from .diagnostics.trackers import SimulationUnstable
+    from .scene import SceneError
+
+    try:
+        return args.func(args)
+    except SceneError as err:
+        print(f"pde-powder: error: {err}", file=sys.stderr)
+        return 2
+    except SimulationUnstable as err:
+        print(f"pde-powder: {err}", file=sys.stderr)
+        return 3
+
+
+if __name__ == "__main__":
+    sys.exit(main())
