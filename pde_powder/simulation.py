@@ -22,7 +22,7 @@ from pde.solvers import Controller
 from pde.trackers import ProgressTracker
 
 from .diagnostics import TRACKERS, InstabilityGuard, SimulationUnstable, make_tracker
-from .io import open_output
+from .io import mark_output, open_output
 from .model import PowderFlowPDE, initial_state, make_grid
 from .scene import Scene, SceneError, scene_to_toml
 from .stepping import choose_dt, make_solver, resolve_stepper
@@ -182,12 +182,8 @@ class Simulation:
             "stepper": self.stepper.name,
             "wall_time_s": wall,
         }
-        try:
-            if getattr(storage, "_file", None) is not None:
-                for k, v in meta.items():
-                    storage._file.attrs[k] = json.dumps(v)
-        finally:
-            storage.close()
+        storage.close()
+        mark_output(self.output, meta)
 
 
 def run_scene(scene: Scene, output: str | Path | None = None, **kwargs) -> RunResult:

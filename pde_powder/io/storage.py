@@ -10,10 +10,12 @@ versions), ``units`` and ``created``; a run that stopped early adds
 from __future__ import annotations
 
 import datetime
+import json
 import importlib.metadata
 import platform
 from pathlib import Path
 
+import h5py
 import pde
 
 
@@ -45,3 +47,11 @@ def open_output(path: str | Path, scene_toml: str) -> pde.FileStorage:
 def read_output(path: str | Path) -> pde.FileStorage:
     """Open an output file read-only."""
     return pde.FileStorage(str(path), write_mode="readonly")
+
+
+def mark_output(path: str | Path, meta: dict) -> None:
+    """Add attributes (JSON-encoded, as py-pde reads them) to a closed output file,
+    e.g. how and why the run ended."""
+    with h5py.File(str(path), "a") as f:
+        for key, value in meta.items():
+            f.attrs[key] = json.dumps(value)

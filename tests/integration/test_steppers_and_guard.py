@@ -1,0 +1,81 @@
+"""Every registered stepper runs; unstable runs stop cleanly with the output kept."""
+
+import math
+
+import numpy as np
+import pde
+import pytest
+
+from pde_powder.diagnostics import SimulationUnstable
+from pde_powder.scene import load_scene
+from pde_powder.simulation import Simulation
+from pde_powder.stepping import STEPPERS
+
+SMALL = ["grid.cells=[4,12,6]", "run.t_end=0.22"]
+
+
+@pytest.mark.parametrize("name", sorted(STEPPERS))
+def test_every_stepper_runs_the_glycerin_box(name):
+    sim = Simulation(load_scene("glycerin-box", SMALL + [f"run.stepper=\"{name}\""]),
+                     progress=False)
+    res = sim.run()
+    assert np.all(np.isfinite(res.state.data))
+    assert 0.0 < np.abs(res.state.data[1:]).max() < 0.13 * 1.01
+    assert abs(res.trackers["mass_drift"].values[-1]) < 1e-12
+
+
+@pytest.mark.parametrize("name", sorted(n for n, s in STEPPERS.items() if s.adaptive))
+def test_adaptive_steppers_run(name):
+    sim = Simulation(load_scene("glycerin-box", SMALL + [f"run.stepper=\"{name}\"",
+                                                         "run.adaptive=true",
+                                                         "run.tolerance=1e-4"]), progress=False)
+    res = sim.run()
+    assert np.all(np.isfinite(res.state.data))
+    assert abs(res.trackers["mass_drift"].values[-1]) < 1e-12
+
+
+def test_automatic_step_respects_the_limits():
+    sim = Simulation(load_scene("glycerin-box", SMALL), progress=False)
+    assert sim.dt <= 0.5 * min(sim.limits["viscous"] * STEPPERS["runge-kutta"].real_stability,
+                               sim.limits["acoustic"] * STEPPERS["runge-kutta"].imag_stability)
+    n = sim.scene.run.save_every / sim.dt
+    assert abs(n - round(n)) < 1e-9  # stored times fall on steps
+
+
+def test_unstable_run_stops_with_message_and_readable_output(tmp_path):
+    out = tmp_path / "blowup.h5"
+    scene = load_scene("glycerin-box", SMALL + ["run.dt=0.02", "run.t_end=2.0",
+                                                "run.stepper=\"euler\""])
+    with pytest.raises(SimulationUnstable, match="unstable at t =") as info:
+        Simulation(scene, out, progress=False).run()
+    assert "run.dt" in str(info.value) and str(out) in str(info.value)
+    st = pde.FileStorage(str(out), write_mode="read_only")
+    assert len(st) >= 1
+    assert st.info["successful"] is False
+    assert "unstable" in st.info["stop_reason"]
+    for i in range(len(st)):  # nothing non-finite was written unannounced
+        assert np.all(np.isfinite(st[i].data))
+    assert st.times[-1] < 2.0
+
+
+def test_layering_physics_imports_no_io_or_pde():
+    import subprocess
+    import sys
+
+    code = ("import sys, pde_powder.physics.fv_kernel, pde_powder.physics.reference;"
+            "bad = [m for m in ('pde', 'h5py', 'matplotlib') if m in sys.modules];"
+            "print(','.join(bad))")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert res.stdout.strip() == ""
+
+
+def test_py_pde_numba_backend_uses_our_compiled_rate():
+    """run.backend = "numba" goes through PowderFlowPDE.make_evolution_rate (py-pde jit
+    stepper) and gives the same states as the Python loop around the same kernel."""
+    over = ["grid.cells=[1,32,1]", "run.t_end=0.11"]
+    a = Simulation(load_scene("plates", over + ["run.backend=\"numba\""]), progress=False).run()
+    b = Simulation(load_scene("plates", over + ["run.backend=\"numpy\""]), progress=False).run()
+    assert a.info["solver"]["backend"]["name"] == "numba"
+    assert b.info["solver"]["backend"]["name"] == "numpy"
+    np.testing.assert_allclose(a.state.data, b.state.data, rtol=0, atol=1e-14)
+    assert np.abs(a.state.data[1]).max() > 0.05
