@@ -33,7 +33,7 @@ def _cmd_run(args) -> int:
     from .simulation import Simulation
 
     out = args.out if args.out is not None else f"{scene.name}.h5"
-    sim = Simulation(scene, out, progress=not args.quiet)
+    sim = Simulation(scene, out, progress=False if args.quiet else None)
     if not args.quiet:
         lim = ", ".join(f"{k} {v:.3g} s" for k, v in sim.limits.items())
         print(f"scene {scene.name}: grid {sim.grid.shape}, stepper {sim.stepper.name}, "

@@ -147,7 +147,7 @@ class Simulation:
             ordered.append(storage.tracker(run.save_every))
         ordered.extend(extra_trackers)
         if self.progress:
-            ordered.append(ProgressTracker(interval=max(run.t_end / 200, interval)))
+            ordered.append(ProgressTracker(interrupts=max(run.t_end / 200, interval)))
 
         solver = make_solver(self.stepper, self.pde, backend=run.backend,
                              adaptive=run.adaptive, tolerance=run.tolerance)

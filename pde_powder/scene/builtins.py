@@ -42,7 +42,7 @@ _SCENES: dict[str, dict] = {
         "name": "paper-box",
         "description": (
             "Dense powder in the oscillating shear box of spec section 4: W x L x H = "
-            "2.79 x 22.36 x 5.08 cm on 7 x 56 x 13 cells (about 4 mm). The walls y = 0 and "
+            "2.79 x 22.36 x 5.08 cm on 5 x 40 x 9 cells (about 5.6 mm). The walls y = 0 and "
             "y = L slide along x in antiphase (+v0 / -v0) with a square wave, v0 = 13 cm/s, "
             "T = 1.76 s; x = 0, x = W and the floor z = 0 are no-slip, the top z = H is a flat, "
             "shear-free free surface. Starts at rest from the hydrostatic eps profile and runs "
@@ -52,7 +52,7 @@ _SCENES: dict[str, dict] = {
         ),
         "gravity": [0.0, 0.0, -9.81],
         "box": {"size": [W, L, H]},
-        "grid": {"cells": [7, 56, 13]},
+        "grid": {"cells": [5, 40, 9]},
         "material": {"kind": "powder", "mu_cap": 100.0},
         "walls": _device_walls(),
         "initial": {"kind": "hydrostatic"},

@@ -49,3 +49,11 @@ def test_console_script_is_installed():
                          capture_output=True, text=True, check=True)
     for name in builtin_scene_names():
         assert name in res.stdout
+
+
+def test_run_with_progress_bar(tmp_path, capsys):
+    """The README's main command runs with the progress bar shown (no --quiet)."""
+    out = tmp_path / "g.h5"
+    assert main(["run", "glycerin-box", "--set", "grid.cells=[4,8,4]", "--set", "run.t_end=0.11",
+                 "--out", str(out)]) == 0
+    assert out.exists()
