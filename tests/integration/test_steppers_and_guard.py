@@ -79,3 +79,16 @@ def test_py_pde_numba_backend_uses_our_compiled_rate():
     assert b.info["solver"]["backend"]["name"] == "numpy"
     np.testing.assert_allclose(a.state.data, b.state.data, rtol=0, atol=1e-14)
     assert np.abs(a.state.data[1]).max() > 0.05
+
+
+@pytest.mark.parametrize("name", sorted(STEPPERS))
+def test_every_stepper_runs_the_powder_box(name):
+    over = ["grid.cells=[3,8,4]", "run.t_end=0.004", "run.save_every=0.002",
+            f"run.stepper=\"{name}\""]
+    sim = Simulation(load_scene("paper-box", over), progress=False)
+    res = sim.run()
+    eps = res.state.data[0]
+    assert np.all(np.isfinite(res.state.data))
+    assert eps.min() > 0.45 and eps.max() < 0.64
+    assert abs(res.trackers["mass_drift"].values[-1]) < 1e-12
+    assert np.abs(res.state.data[1]).max() > 0  # the walls set the powder in motion

@@ -1,0 +1,129 @@
+"""The scripts in examples/: each one's ``setup`` builds a runnable Simulation, here run at
+a tiny size, and the results are checked against properties the examples do not compute
+themselves (mass conservation, finite states, eps bounds, the requested wall speed)."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pde
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+TINY = [3, 8, 4]
+
+
+def load_example(name: str):
+    """Import ``examples/<name>.py`` by path, without running its main()."""
+    path = EXAMPLES / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"pde_powder_example_{name}", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def check_state(sim, result, storage=None):
+    """Mass conserved, every value finite and 0 < eps < eps_max in every state seen."""
+    assert abs(result.trackers["mass_drift"].values[-1]) < 1e-12
+    eps_max = getattr(sim.scene.material, "eps_max", math.inf)
+    states = [result.state] + (list(storage) if storage is not None else [])
+    for state in states:
+        assert np.all(np.isfinite(state.data))
+        eps = state.data[0]
+        assert np.all(eps > 0) and np.all(eps < eps_max)
+    # the independent mass check: sum(eps) is unchanged (uniform cells)
+    m0 = sim.state0.data[0].sum()
+    assert abs(result.state.data[0].sum() - m0) < 1e-12 * m0
+
+
+@pytest.mark.parametrize("name", ["paper_box", "wall_speed_variation", "glycerin_verification"])
+def test_example_has_docstring_setup_and_main(name):
+    module = load_example(name)
+    doc = module.__doc__ or ""
+    for part in ("What it shows", "How to run", "How long it takes", f"examples/{name}.py"):
+        assert part in doc
+    assert callable(module.setup) and callable(module.main)
+
+
+def test_overrides_are_written_as_toml():
+    module = load_example("paper_box")
+    got = module.as_overrides({"grid.cells": [3, 8, 4], "run.t_end": 0.1, "run.stepper": "euler",
+                               "run.adaptive": False, "walls.y_hi": {"kind": "no_slip"}})
+    assert got == ["grid.cells=[3,8,4]", "run.t_end=0.1", 'run.stepper="euler"',
+                   "run.adaptive=false", 'walls.y_hi={kind = "no_slip"}']
+    sim = module.setup({"run.stepper": "euler", "grid.cells": TINY, "run.cfl": 0.25})
+    assert sim.scene.run.stepper == "euler" and sim.scene.run.cfl == 0.25
+
+
+def test_paper_box_tiny(tmp_path):
+    module = load_example("paper_box")
+    t_end = 2e-4
+    out = tmp_path / "pb.h5"
+    sim = module.setup({"grid.cells": TINY, "run.t_end": t_end, "run.save_every": t_end},
+                       output=out)
+    assert sim.scene.name == "paper-box" and sim.grid.shape == tuple(TINY)
+    result = sim.run()
+    check_state(sim, result)
+    st = pde.FileStorage(str(out), write_mode="read_only")
+    try:
+        assert len(st) == 2 and abs(st.times[-1] - t_end) < 1e-12
+        np.testing.assert_array_equal(st[-1].data, result.state.data)
+    finally:
+        st.close()
+    # the "centre" cell: it touches (W/2, L/2, H/2), i.e. lies within half a cell of it
+    index = module.centre_index(sim)
+    assert index[0] == 1  # 3 cells in x: the middle one holds x = W/2
+    for i, n, size in zip(index, TINY, sim.scene.box.size):
+        centre = (i + 0.5) * size / n
+        assert abs(centre - size / 2) <= 0.5 * size / n * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("v0", [0.065, 0.26])
+def test_wall_speed_variation_tiny(v0):
+    module = load_example("wall_speed_variation")
+    t_end = 2e-4
+    sim = module.setup({"grid.cells": TINY, "run.t_end": t_end, "run.save_every": t_end}, v0=v0)
+    assert sim.scene.walls.y_lo.speed == v0
+    assert sim.scene.walls.y_hi.speed == -v0
+    assert {"kinetic_energy", "wall_force"} <= set(sim.scene.diagnostics.trackers)
+    row = module.run_one(sim)
+    assert row["v0"] == v0
+    assert row["kinetic_energy"] > 0 and np.isfinite(row["Fx_y_lo"]) and np.isfinite(row["Fy_y_lo"])
+    assert 0 < row["vmax_over_v0"] <= 1.0 + 1e-9  # the walls drive; nothing moves faster
+    assert abs(row["mass_drift"]) < 1e-12
+
+
+def test_glycerin_box_tiny():
+    module = load_example("glycerin_verification")
+    sim = module.setup({"grid.cells": TINY, "run.t_end": 0.011, "run.save_every": 0.011})
+    assert sim.scene.name == "glycerin-box" and sim.grid.shape == tuple(TINY)
+    storage = pde.MemoryStorage()
+    result = sim.run(extra_trackers=[storage.tracker(0.011)])
+    check_state(sim, result, storage)
+    # the plane helper: z = 2.92 cm lies between the 3rd and 4th cell centres
+    run = module.vx_planes(module.setup({"grid.cells": TINY, "run.t_end": 0.011,
+                                         "run.save_every": 0.011}))
+    assert run["planes"][-1].shape == (3, 8)
+    assert module.fraction_within(run, run, -1) == 1.0
+
+
+def test_plates_tiny():
+    module = load_example("glycerin_verification")
+    sim = module.setup_plates(16, {"run.t_end": 0.22})
+    scene = sim.scene
+    nu = scene.material.mu / (scene.material.rho_s * scene.initial.eps)
+    dy = scene.box.size[1] / 16
+    assert sim.dt * nu / dy**2 <= module.DT_FACTOR + 1e-12
+    n = scene.run.save_every / sim.dt
+    assert abs(n - round(n)) < 1e-9  # the step divides save_every
+    storage = pde.MemoryStorage()
+    result = sim.run(extra_trackers=[storage.tracker(scene.run.save_every)])
+    check_state(sim, result, storage)
+    v0 = scene.walls.y_lo.speed
+    vx = result.state.data[1, 0, :, 0]
+    assert np.all(np.abs(vx) < v0) and vx[0] > 0 > vx[-1]  # dragged by +v0 / -v0 walls
