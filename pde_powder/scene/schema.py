@@ -131,8 +131,10 @@ class Wall:
     def signal(self, t: float) -> float:
         """Waveform value s(t) (-) at time t (s); 0 for a non-moving wall.
 
-        square: +1 if (t - phase) mod period < period/2 else -1;
-        sine/cosine: sin/cos(2 pi (t - phase)/period); constant: 1.
+        square: +1 if (t - phase) mod period < period/2 else -1, the mean 0 within 1e-9
+        periods of a switch and the value just after at t = 0 (the rule of the compiled
+        kernels, ``pde_powder.physics.waveforms``); sine/cosine: sin/cos(2 pi (t -
+        phase)/period); constant: 1.
         """
         if not self.moving:
             return 0.0
@@ -142,7 +144,12 @@ class Wall:
         tau = t - (self.phase or 0.0)
         period = self.period
         if waveform == "square":
-            return 1.0 if tau % period < 0.5 * period else -1.0
+            if abs(t) < 1e-9 * period:
+                tau = 4e-9 * period - (self.phase or 0.0)
+            frac = (tau % period) / period
+            if abs(t) >= 1e-9 * period and min(frac, abs(frac - 0.5), 1.0 - frac) < 1e-9:
+                return 0.0
+            return 1.0 if frac < 0.5 else -1.0
         if waveform == "sine":
             return math.sin(2.0 * math.pi * tau / period)
         if waveform == "cosine":

@@ -75,7 +75,7 @@ def test_round_trip_file(tmp_path, name):
 def test_to_dict_is_plain():
     d = scene_to_dict(builtin_scene("paper-box"))
     assert d["box"]["size"] == [0.0279, 0.2236, 0.0508]
-    assert d["grid"]["cells"] == [7, 56, 13]
+    assert d["grid"]["cells"] == [5, 40, 9]
     assert "dt" not in d["run"] and "every" not in d["diagnostics"]
     assert d["walls"]["x_lo"] == {"kind": "no_slip"}
     assert d["material"]["kind"] == "powder"
@@ -84,7 +84,7 @@ def test_to_dict_is_plain():
 def test_paper_box_contents():
     s = builtin_scene("paper-box")
     assert s.box.size == (0.0279, 0.2236, 0.0508)
-    assert s.grid.cells == (7, 56, 13)
+    assert s.grid.cells == (5, 40, 9)
     assert isinstance(s.material, PowderMaterial) and s.material.mu_cap == 100.0
     assert "mu_cap" in s.description or "cap" in s.description
     assert [s.walls[k].kind for k in WALL_SIDES] == [
@@ -299,7 +299,7 @@ def test_override_cells_and_t_end():
     s = load_scene("paper-box", ["grid.cells=[14,112,26]", "run.t_end=0.5", "run.save_every=0.05"])
     assert s.grid.cells == (14, 112, 26)
     assert s.run.t_end == 0.5
-    assert builtin_scene("paper-box").grid.cells == (7, 56, 13)  # built-in untouched
+    assert builtin_scene("paper-box").grid.cells == (5, 40, 9)  # built-in untouched
 
 
 def test_override_mu_cap_and_strings():
@@ -343,7 +343,8 @@ def test_square_wave_velocity():
              period=T, phase=0.0)
     assert w.velocity(0.0) == (V0, 0.0, 0.0)
     assert w.velocity(0.5) == (V0, 0.0, 0.0)
-    assert w.velocity(0.88) == (-V0, 0.0, 0.0)  # (t mod T) = T/2 -> second half
+    assert w.velocity(0.88) == (0.0, 0.0, 0.0)  # at a switch: the mean of the two limits
+    assert w.velocity(0.9) == (-V0, 0.0, 0.0)  # second half
     assert w.velocity(1.5) == (-V0, 0.0, 0.0)
     assert w.velocity(1.76 + 0.1) == (V0, 0.0, 0.0)
     assert w.velocity(-0.1) == (-V0, 0.0, 0.0)  # (-0.1) % T = 1.66
