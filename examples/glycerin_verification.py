@@ -43,7 +43,6 @@ How long it takes
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 
@@ -53,6 +52,7 @@ from scipy.interpolate import RegularGridInterpolator
 
 from pde_powder.physics.reference import plates_device
 from pde_powder.scene import load_scene
+from pde_powder.scene import override_strings as as_overrides  # noqa: F401 (public)
 from pde_powder.simulation import Simulation
 from pde_powder.viz import interp_plane
 
@@ -65,28 +65,6 @@ FINE = [9, 36, 15]
 FINE_FULL = [12, 48, 20]
 Z_PLANE = 0.0292  #: height (m) of the compared plane
 TOLERANCE = 0.005  #: 0.5 cm/s, in m/s
-
-
-def _toml(value: object) -> str:
-    """``value`` as a TOML value: lists ``[a,b,c]``, quoted strings, floats by repr."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, str):
-        return json.dumps(value)  # a valid TOML basic string
-    if isinstance(value, (list, tuple)):
-        return "[" + ",".join(_toml(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{" + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + "}"
-    raise TypeError(f"cannot write {type(value).__name__} {value!r} as a TOML value")
-
-
-def as_overrides(overrides: dict[str, object] | None) -> list[str]:
-    """``{"grid.cells": [3, 8, 4]}`` -> ``["grid.cells=[3,8,4]"]`` for ``load_scene``."""
-    return [f"{key}={_toml(value)}" for key, value in (overrides or {}).items()]
 
 
 # --------------------------------------------------------------------------- set-up

@@ -28,41 +28,19 @@ How long it takes
 from __future__ import annotations
 
 import argparse
-import json
 import math
 
 import numpy as np
 import pde
 
 from pde_powder.scene import load_scene
+from pde_powder.scene import override_strings as as_overrides  # noqa: F401 (public)
 from pde_powder.simulation import Simulation
 
 SCENE = "paper-box"
 T = 1.76  #: wall period (s)
 SPEEDS = (0.065, 0.13, 0.26)  #: wall speed amplitudes v0 (m/s)
 TRACKERS = ["mass_drift", "max_speed", "kinetic_energy", "wall_force", "instability_guard"]
-
-
-def _toml(value: object) -> str:
-    """``value`` as a TOML value: lists ``[a,b,c]``, quoted strings, floats by repr."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, str):
-        return json.dumps(value)  # a valid TOML basic string
-    if isinstance(value, (list, tuple)):
-        return "[" + ",".join(_toml(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{" + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + "}"
-    raise TypeError(f"cannot write {type(value).__name__} {value!r} as a TOML value")
-
-
-def as_overrides(overrides: dict[str, object] | None) -> list[str]:
-    """``{"grid.cells": [3, 8, 4]}`` -> ``["grid.cells=[3,8,4]"]`` for ``load_scene``."""
-    return [f"{key}={_toml(value)}" for key, value in (overrides or {}).items()]
 
 
 def setup(overrides: dict[str, object] | None = None, output=None, *,

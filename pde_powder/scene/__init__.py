@@ -24,12 +24,19 @@ from .schema import (
     scene_to_dict,
     side_axis,
 )
-from .toml_io import apply_overrides, dict_to_toml, load_scene, scene_from_toml, scene_to_toml
+from .toml_io import (
+    apply_overrides,
+    dict_to_toml,
+    load_scene,
+    override_strings,
+    scene_from_toml,
+    scene_to_toml,
+)
 
 __all__ = [
     "SceneError", "Scene", "Box", "Grid", "PowderMaterial", "NewtonianMaterial", "Material",
     "Wall", "Walls", "Initial", "Run", "Diagnostics", "WALL_SIDES", "WALL_SIDE_AXIS",
     "side_axis", "load_scene", "scene_from_dict", "scene_to_dict", "scene_to_toml",
     "scene_from_toml", "dict_to_toml", "apply_overrides", "builtin_scene_names",
-    "builtin_scene", "builtin_scene_data",
+    "builtin_scene", "builtin_scene_data", "override_strings",
 ]

@@ -57,6 +57,12 @@ def _toml_value(v: Any) -> str:
     raise TypeError(f"cannot write {type(v).__name__} value {v!r} as TOML")
 
 
+def override_strings(overrides: dict[str, Any] | None) -> list[str]:
+    """``{"grid.cells": [3, 8, 4]}`` -> ``["grid.cells=[3, 8, 4]"]``: Python values as the
+    ``KEY=VALUE`` strings that :func:`load_scene` and ``--set`` take."""
+    return [f"{key}={_toml_value(value)}" for key, value in (overrides or {}).items()]
+
+
 def _emit(lines: list[str], path: list[str], table: dict) -> None:
     scalars = [(k, v) for k, v in table.items() if not isinstance(v, dict)]
     tables = [(k, v) for k, v in table.items() if isinstance(v, dict)]

@@ -54,7 +54,7 @@ def test_overrides_are_written_as_toml():
     module = load_example("paper_box")
     got = module.as_overrides({"grid.cells": [3, 8, 4], "run.t_end": 0.1, "run.stepper": "euler",
                                "run.adaptive": False, "walls.y_hi": {"kind": "no_slip"}})
-    assert got == ["grid.cells=[3,8,4]", "run.t_end=0.1", 'run.stepper="euler"',
+    assert got == ["grid.cells=[3, 8, 4]", "run.t_end=0.1", 'run.stepper="euler"',
                    "run.adaptive=false", 'walls.y_hi={kind = "no_slip"}']
     sim = module.setup({"run.stepper": "euler", "grid.cells": TINY, "run.cfl": 0.25})
     assert sim.scene.run.stepper == "euler" and sim.scene.run.cfl == 0.25
