@@ -41,6 +41,7 @@ def pack_material(material) -> np.ndarray:
     """Material parameters as the float vector the kernel reads (see fv_kernel MAT_*)."""
     mat = np.zeros(K.MAT_SIZE)
     mat[K.MAT_RHO_S] = material.rho_s
+    mat[K.MAT_VISCOUS] = 1.0
     if material.kind == "powder":
         mat[K.MAT_KIND] = K.KIND_POWDER
         mat[K.MAT_FR] = material.Fr

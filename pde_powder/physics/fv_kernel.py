@@ -20,7 +20,9 @@ Discretisation (cell-centred, collocated, conservative):
 Codes used by the kernel (packed by the model layer):
 
 - ``mat``: float array, see ``MAT_*`` indices; ``mat[MAT_KIND]`` is 0 for
-  the Newtonian fluid and 1 for the frictional powder.
+  the Newtonian fluid and 1 for the frictional powder; ``mat[MAT_VISCOUS]`` is 1
+  for the full rate and 0 to leave out the viscous stress (the explicit part
+  of a semi-implicit step).
 - ``bc_kind[side]`` for sides (x-, x+, y-, y+, z-, z+): ``BC_PERIODIC``,
   ``BC_WALL`` (velocity = speed s(t) direction, no slip relative to the
   wall), ``BC_FREE_SURFACE`` (normal velocity 0, zero normal derivative of the
@@ -52,8 +54,8 @@ from .waveforms import waveform_value, waveform_value_np
 BC_PERIODIC, BC_WALL, BC_FREE_SURFACE = 0, 1, 2
 
 (MAT_KIND, MAT_RHO_S, MAT_MU_N, MAT_C, MAT_EPS0, MAT_FR, MAT_EPS_MIN, MAT_EPS_MAX,
- MAT_ETA, MAT_P, MAT_DELTA, MAT_SIN_PHI, MAT_GDOT_MIN, MAT_MU_CAP) = range(14)
-MAT_SIZE = 14
+ MAT_ETA, MAT_P, MAT_DELTA, MAT_SIN_PHI, MAT_GDOT_MIN, MAT_MU_CAP, MAT_VISCOUS) = range(15)
+MAT_SIZE = 15
 KIND_NEWTONIAN, KIND_POWDER = 0, 1
 
 
@@ -108,6 +110,23 @@ def fill_ghosts(pad, t, bc_kind, bc_par):
 # ----------------------------------------------------------------------------
 # face fluxes
 # ----------------------------------------------------------------------------
+@numba.njit(inline="always", cache=True)
+def _face_gradient(flat, off, L, R, a, strides, inv_dx, grad):
+    """grad[c, b] = d v_c / d x_b on the face between flat cells L and R (normal a);
+    velocity components start at row ``off`` of ``flat``."""
+    for b in range(3):
+        if b == a:
+            for c in range(3):
+                grad[c, b] = (flat[off + c, R] - flat[off + c, L]) * inv_dx[b]
+        else:
+            sb = strides[b]
+            for c in range(3):
+                grad[c, b] = 0.25 * inv_dx[b] * (
+                    flat[off + c, L + sb] - flat[off + c, L - sb]
+                    + flat[off + c, R + sb] - flat[off + c, R - sb]
+                )
+
+
 @numba.njit(cache=True, parallel=True)
 def _faces_along(a, flat, pcell, shape, inv_dx, mat, periodic, flux):
     """Fluxes through the faces normal to axis ``a`` into ``flux`` (4, nf0, nf1, nf2)."""
@@ -127,6 +146,7 @@ def _faces_along(a, flat, pcell, shape, inv_dx, mat, periodic, flux):
     sin_phi = mat[MAT_SIN_PHI]
     gdot_min = mat[MAT_GDOT_MIN]
     mu_cap = mat[MAT_MU_CAP]
+    viscous = mat[MAT_VISCOUS] != 0.0
     is_periodic = periodic[a]
     for i in numba.prange(nf0):
         grad = np.empty((3, 3))
@@ -136,18 +156,7 @@ def _faces_along(a, flat, pcell, shape, inv_dx, mat, periodic, flux):
                 R = L + sa
                 f_idx = i if a == 0 else (j if a == 1 else k)
                 boundary = (not is_periodic) and (f_idx == 0 or f_idx == n_a)
-                # velocity gradient grad[c, b] = d v_c / d x_b at the face
-                for b in range(3):
-                    if b == a:
-                        for c in range(3):
-                            grad[c, b] = (flat[1 + c, R] - flat[1 + c, L]) * inv_dx[b]
-                    else:
-                        sb = strides[b]
-                        for c in range(3):
-                            grad[c, b] = 0.25 * inv_dx[b] * (
-                                flat[1 + c, L + sb] - flat[1 + c, L - sb]
-                                + flat[1 + c, R + sb] - flat[1 + c, R - sb]
-                            )
+                _face_gradient(flat, 1, L, R, a, strides, inv_dx, grad)
                 divv = grad[0, 0] + grad[1, 1] + grad[2, 2]
                 p_f = 0.5 * (pcell[L] + pcell[R])
                 if powder:
@@ -161,6 +170,9 @@ def _faces_along(a, flat, pcell, shape, inv_dx, mat, periodic, flux):
                     mu, kap = frictional_viscosities(p_f, j2, divv, sin_phi, gdot_min, mu_cap)
                 else:
                     mu = mu_n
+                    kap = 0.0
+                if not viscous:
+                    mu = 0.0
                     kap = 0.0
                 lam = kap - 2.0 / 3.0 * mu
                 eps_f = 0.5 * (flat[0, L] + flat[0, R])
@@ -343,6 +355,8 @@ def face_fluxes_np(state, t, dx, mat, bc_kind, bc_par, visc_only=False):
         divv = grad[0, 0] + grad[1, 1] + grad[2, 2]
         p_f = 0.5 * (p_p[sl(0)[1:]] + p_p[sl(1)[1:]])
         mu, kap = _face_viscosities_np(grad, divv, p_f, mat)
+        if not visc_only and mat[MAT_VISCOUS] == 0.0:
+            mu, kap = 0.0 * mu, 0.0 * kap
         if visc_only:
             fluxes.append((mu, kap))
             continue

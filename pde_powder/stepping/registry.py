@@ -8,9 +8,12 @@ axis of its stability region). Our own steppers register here too.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from pde.solvers.base import SolverBase
+
+from . import semi_implicit  # noqa: F401  (registers the 'semi-implicit' py-pde solver)
 
 
 @dataclass(frozen=True)
@@ -45,6 +48,9 @@ STEPPERS: dict[str, StepperSpec] = {
                     "py-pde classical RK4 (fixed) / Runge-Kutta-Fehlberg 4(5) (adaptive)"),
         StepperSpec("adams-bashforth", "adams-bashforth", False, 0.5, 0.0,
                     "py-pde 2-step Adams-Bashforth (2nd order, fixed step)"),
+        StepperSpec("semi-implicit", "semi-implicit", False, math.inf, 2.0,
+                    "ours: implicit viscous stress (Picard + GMRES), explicit pressure and "
+                    "advection, forward-backward (1st order)"),
     )
 }
 """dict: scene name -> :class:`StepperSpec`"""

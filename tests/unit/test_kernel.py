@@ -15,6 +15,7 @@ def _material(kind):
     mat[K.MAT_FR], mat[K.MAT_EPS_MIN], mat[K.MAT_EPS_MAX] = 1000.0, 0.5, 0.64
     mat[K.MAT_ETA], mat[K.MAT_P], mat[K.MAT_DELTA] = 3.0, 3.0, 0.01
     mat[K.MAT_SIN_PHI], mat[K.MAT_GDOT_MIN], mat[K.MAT_MU_CAP] = 0.5, 1e-3, 0.0
+    mat[K.MAT_VISCOUS] = 1.0
     return mat
 
 

@@ -1,0 +1,173 @@
+"""Viscous operator with frozen face viscosities, for semi-implicit stepping.
+
+With the face viscosities (mu, kap) fixed, the viscous force density
+
+    f(v) = -div(T_visc),  T_visc = -mu (grad v + grad v^T) - (kap - 2/3 mu) (div v) I
+
+is linear in v (affine once the wall velocities enter through the ghost cells). It
+uses exactly the face-gradient stencil of the fused kernel
+(:mod:`pde_powder.physics.fv_kernel`), so with viscosities taken from the same v it
+equals the viscous part of the fused rate; the tests use the fused kernel's numpy
+twin (full rate minus the rate without viscous stress) as the independent reference.
+
+Face arrays: ``vx`` has shape (2, nx+1, ny, nz) holding (mu, kap) in Pa s on the
+x-faces, ``vy`` (2, nx, ny+1, nz), ``vz`` (2, nx, ny, nz+1).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .fv_kernel import (
+    BC_PERIODIC,
+    KIND_POWDER,
+    MAT_EPS_MAX,
+    MAT_EPS_MIN,
+    MAT_DELTA,
+    MAT_ETA,
+    MAT_FR,
+    MAT_GDOT_MIN,
+    MAT_KIND,
+    MAT_MU_CAP,
+    MAT_MU_N,
+    MAT_P,
+    MAT_SIN_PHI,
+    _face_gradient,
+    fill_ghosts,
+)
+from .rheology import frictional_viscosities, j2_invariant, pressure
+
+
+@numba.njit(cache=True, parallel=True)
+def _faces(a, flat, shape, inv_dx, mat, mode, visc, flux):
+    """mode 0: face viscosities of the padded state ``flat`` into ``visc``;
+    mode 1: viscous momentum flux (Pa) with the given ``visc`` into ``flux``."""
+    n0, n1, n2 = shape
+    st0 = (n1 + 2) * (n2 + 2)
+    st1 = n2 + 2
+    strides = (st0, st1, 1)
+    sa = strides[a]
+    o0 = 0 if a == 0 else 1
+    o1 = 0 if a == 1 else 1
+    o2 = 0 if a == 2 else 1
+    nf0, nf1, nf2 = visc.shape[1], visc.shape[2], visc.shape[3]
+    powder = mat[MAT_KIND] == KIND_POWDER
+    for i in numba.prange(nf0):
+        grad = np.empty((3, 3))
+        for j in range(nf1):
+            for k in range(nf2):
+                L = (i + o0) * st0 + (j + o1) * st1 + (k + o2)
+                R = L + sa
+                _face_gradient(flat, 1, L, R, a, strides, inv_dx, grad)
+                divv = grad[0, 0] + grad[1, 1] + grad[2, 2]
+                if mode == 0:
+                    if powder:
+                        p_l = pressure(flat[0, L], mat[MAT_FR], mat[MAT_EPS_MIN], mat[MAT_EPS_MAX],
+                                       mat[MAT_ETA], mat[MAT_P], mat[MAT_DELTA])
+                        p_r = pressure(flat[0, R], mat[MAT_FR], mat[MAT_EPS_MIN], mat[MAT_EPS_MAX],
+                                       mat[MAT_ETA], mat[MAT_P], mat[MAT_DELTA])
+                        j2 = j2_invariant(
+                            grad[0, 0], grad[1, 1], grad[2, 2],
+                            0.5 * (grad[0, 1] + grad[1, 0]),
+                            0.5 * (grad[1, 2] + grad[2, 1]),
+                            0.5 * (grad[0, 2] + grad[2, 0]),
+                        )
+                        mu, kap = frictional_viscosities(0.5 * (p_l + p_r), j2, divv,
+                                                         mat[MAT_SIN_PHI], mat[MAT_GDOT_MIN],
+                                                         mat[MAT_MU_CAP])
+                    else:
+                        mu, kap = mat[MAT_MU_N], 0.0
+                    visc[0, i, j, k] = mu
+                    visc[1, i, j, k] = kap
+                else:
+                    mu = visc[0, i, j, k]
+                    lam = visc[1, i, j, k] - 2.0 / 3.0 * mu
+                    for c in range(3):
+                        t_ac = -mu * (grad[a, c] + grad[c, a])
+                        if c == a:
+                            t_ac -= lam * divv
+                        flux[c, i, j, k] = t_ac
+
+
+@numba.njit(cache=True)
+def _padded(eps, v, t, bc_kind, bc_par):
+    n0, n1, n2 = v.shape[1], v.shape[2], v.shape[3]
+    pad = np.empty((4, n0 + 2, n1 + 2, n2 + 2))
+    pad[0, 1:-1, 1:-1, 1:-1] = eps
+    pad[1:, 1:-1, 1:-1, 1:-1] = v
+    fill_ghosts(pad, t, bc_kind, bc_par)
+    return pad
+
+
+@numba.njit(cache=True)
+def face_viscosities(state, t, dx, mat, bc_kind, bc_par, vx, vy, vz):
+    """Fill (mu, kap) (Pa s) on all faces from ``state`` (4, nx, ny, nz) at time t (s)."""
+    pad = _padded(state[0], state[1:], t, bc_kind, bc_par)
+    flat = pad.reshape((4, -1))
+    shape = (state.shape[1], state.shape[2], state.shape[3])
+    inv_dx = 1.0 / dx
+    dummy = np.empty((3, 1, 1, 1))
+    _faces(0, flat, shape, inv_dx, mat, 0, vx, dummy)
+    _faces(1, flat, shape, inv_dx, mat, 0, vy, dummy)
+    _faces(2, flat, shape, inv_dx, mat, 0, vz, dummy)
+
+
+@numba.njit(cache=True, parallel=True)
+def viscous_force(v, t, dx, bc_kind, bc_par, vx, vy, vz):
+    """Viscous force density -div(T_visc) (Pa/m) of velocity ``v`` (3, nx, ny, nz) with
+    frozen face viscosities; walls move as ``bc_par`` says at time t (s)."""
+    n0, n1, n2 = v.shape[1], v.shape[2], v.shape[3]
+    pad = _padded(np.ones((n0, n1, n2)), v, t, bc_kind, bc_par)
+    flat = pad.reshape((4, -1))
+    inv_dx = 1.0 / dx
+    fx = np.empty((3, n0 + 1, n1, n2))
+    fy = np.empty((3, n0, n1 + 1, n2))
+    fz = np.empty((3, n0, n1, n2 + 1))
+    mat = np.zeros(16)
+    _faces(0, flat, (n0, n1, n2), inv_dx, mat, 1, vx, fx)
+    _faces(1, flat, (n0, n1, n2), inv_dx, mat, 1, vy, fy)
+    _faces(2, flat, (n0, n1, n2), inv_dx, mat, 1, vz, fz)
+    out = np.empty_like(v)
+    for i in numba.prange(n0):
+        for j in range(n1):
+            for k in range(n2):
+                for c in range(3):
+                    out[c, i, j, k] = -((fx[c, i + 1, j, k] - fx[c, i, j, k]) * inv_dx[0]
+                                        + (fy[c, i, j + 1, k] - fy[c, i, j, k]) * inv_dx[1]
+                                        + (fz[c, i, j, k + 1] - fz[c, i, j, k]) * inv_dx[2])
+    return out
+
+
+def face_arrays(shape) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Empty (mu, kap) face arrays for a grid of ``shape`` (nx, ny, nz)."""
+    n0, n1, n2 = shape
+    return (np.empty((2, n0 + 1, n1, n2)), np.empty((2, n0, n1 + 1, n2)),
+            np.empty((2, n0, n1, n2 + 1)))
+
+
+def jacobi_diagonal(eps, dx, vx, vy, vz, scale):
+    """Approximate diagonal (3, nx, ny, nz) of eps v - scale * f(v) (interior stencil):
+    the cell's own weight in the normal differences of its six faces."""
+    diag = np.empty((3,) + eps.shape)
+    faces = (vx, vy, vz)
+    for c in range(3):
+        acc = np.zeros(eps.shape)
+        for a in range(3):
+            mu, kap = faces[a]
+            w = mu + (kap + mu / 3.0 if a == c else 0.0)  # (4/3 mu + kap) for a == c
+            acc += (np.take(w, range(0, w.shape[a] - 1), axis=a)
+                    + np.take(w, range(1, w.shape[a]), axis=a)) / dx[a] ** 2
+        diag[c] = eps + scale * acc
+    return diag
+
+
+def homogeneous_bc_par(bc_par: np.ndarray) -> np.ndarray:
+    """The same boundaries with every wall at rest (the linear part of f)."""
+    par = bc_par.copy()
+    par[:, 0] = 0.0
+    return par
+
+
+__all__ = ["BC_PERIODIC", "face_arrays", "face_viscosities", "homogeneous_bc_par",
+           "jacobi_diagonal", "viscous_force"]

@@ -1,0 +1,47 @@
+"""Frozen-viscosity operator of the semi-implicit stepper vs the fused kernel's numpy twin."""
+
+import numpy as np
+import pytest
+
+from pde_powder.physics import fv_kernel as K
+from pde_powder.physics import viscous_ops as V
+
+from .test_kernel import BC_CASES, _boundaries, _material, _random_state
+
+
+@pytest.mark.parametrize("kind", [K.KIND_NEWTONIAN, K.KIND_POWDER])
+@pytest.mark.parametrize("bcs", BC_CASES)
+def test_viscous_force_is_the_viscous_part_of_the_rate(kind, bcs):
+    """With viscosities from the same state, f_visc = rho_s eps (rate - rate without viscous
+    stress), the latter two from the independent numpy twin."""
+    rng = np.random.default_rng(5)
+    state = _random_state(rng)
+    dx = np.array([0.004, 0.003, 0.005])
+    g = np.array([0.3, -0.2, -9.81])
+    bc_kind, bc_par = _boundaries(bcs)
+    mat = _material(kind)
+    faces = V.face_arrays(state.shape[1:])
+    V.face_viscosities(state, 0.3, dx, mat, bc_kind, bc_par, *faces)
+    f = V.viscous_force(state[1:], 0.3, dx, bc_kind, bc_par, *faces)
+    no_visc = mat.copy()
+    no_visc[K.MAT_VISCOUS] = 0.0
+    ref = mat[K.MAT_RHO_S] * state[0] * (
+        K.evolution_rate_np(state, 0.3, dx, g, mat, bc_kind, bc_par)[1:]
+        - K.evolution_rate_np(state, 0.3, dx, g, no_visc, bc_kind, bc_par)[1:])
+    np.testing.assert_allclose(f, ref, rtol=1e-11, atol=1e-11 * np.abs(ref).max())
+
+
+def test_viscous_force_is_affine_in_v():
+    """f(v; walls) = f(v; walls at rest) + f(0; walls): the split the stepper relies on."""
+    rng = np.random.default_rng(6)
+    state = _random_state(rng)
+    dx = np.array([0.004, 0.003, 0.005])
+    bc_kind, bc_par = _boundaries(BC_CASES[0])
+    faces = V.face_arrays(state.shape[1:])
+    V.face_viscosities(state, 0.3, dx, _material(K.KIND_POWDER), bc_kind, bc_par, *faces)
+    v = state[1:]
+    full = V.viscous_force(v, 0.3, dx, bc_kind, bc_par, *faces)
+    lin = V.viscous_force(v, 0.3, dx, bc_kind, V.homogeneous_bc_par(bc_par), *faces)
+    aff = V.viscous_force(np.zeros_like(v), 0.3, dx, bc_kind, bc_par, *faces)
+    np.testing.assert_allclose(full, lin + aff, rtol=1e-12, atol=1e-12 * np.abs(full).max())
+    assert np.abs(aff).max() > 0  # the moving walls do contribute
