@@ -150,7 +150,9 @@ class Simulation:
             ordered.append(ProgressTracker(interrupts=max(run.t_end / 200, interval)))
 
         solver = make_solver(self.stepper, self.pde, backend=run.backend,
-                             adaptive=run.adaptive, tolerance=run.tolerance)
+                             adaptive=run.adaptive, tolerance=run.tolerance,
+                             picard_tol=run.picard_tol, picard_max=run.picard_max,
+                             linear_rtol=run.linear_rtol)
         controller = Controller(solver, t_range=run.t_end, tracker=ordered)
         state = self.state0.copy()
         threads_before = numba.get_num_threads()

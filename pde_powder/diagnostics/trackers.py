@@ -2,7 +2,7 @@
 ``.values``, registered by name in py-pde's tracker registry and in :data:`TRACKERS`.
 
 Names: ``mass_drift``, ``kinetic_energy``, ``max_speed``, ``stable_dt``,
-``wall_force``, ``instability_guard``.
+``wall_force``, ``solver_stats``, ``instability_guard``.
 """
 
 from __future__ import annotations
@@ -116,6 +116,19 @@ class StableStepTracker(DiagnosticTracker):
         return limits
 
 
+class SolverStatsTracker(DiagnosticTracker):
+    """Iteration counts of our implicit steppers: steps, Picard iterations (last, max,
+    total), GMRES iterations, the last Picard change and the step halvings; empty for
+    explicit steppers."""
+
+    name = "solver_stats"
+    quantity = "solver statistics"
+
+    def measure(self, field, t):
+        stats = self._info.get("solver", {}).get("semi_implicit")
+        return dict(stats) if stats else {}
+
+
 class WallForceTracker(DiagnosticTracker):
     """Force (N) that the material exerts on each non-periodic side."""
 
@@ -166,7 +179,7 @@ class InstabilityGuard(DiagnosticTracker):
 TRACKERS: dict[str, type[DiagnosticTracker]] = {
     cls.name: cls
     for cls in (MassDriftTracker, KineticEnergyTracker, MaxSpeedTracker, StableStepTracker,
-                WallForceTracker, InstabilityGuard)
+                WallForceTracker, SolverStatsTracker, InstabilityGuard)
 }
 """dict: registered name -> tracker class"""
 

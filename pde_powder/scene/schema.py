@@ -203,7 +203,10 @@ class Run:
     tolerance of adaptive steppers, and the py-pde backend of the stepping loop:
     "numpy" (default: py-pde's Python loop around our compiled, disk-cached rate,
     so a second run compiles nothing) or "numba" (py-pde jit-compiles the whole
-    stepper, about a minute on every run, for tiny grids with many steps)."""
+    stepper, about a minute on every run, for tiny grids with many steps).
+    The semi-implicit stepper also reads picard_tol (relative change of v that ends the
+    Picard iterations), picard_max (iterations before the step is halved) and
+    linear_rtol (relative residual of each GMRES solve)."""
 
     t_end: float
     save_every: float
@@ -212,6 +215,9 @@ class Run:
     cfl: float = 0.5
     adaptive: bool = False
     tolerance: float = 1e-5
+    picard_tol: float = 1e-3
+    picard_max: int = 30
+    linear_rtol: float = 1e-8
     backend: str = "numpy"
 
 
@@ -534,7 +540,16 @@ def _run(value: Any) -> Run:
         adaptive=_bool("run.adaptive", t.get("adaptive", d.adaptive)),
         tolerance=_positive("run.tolerance", t.get("tolerance", d.tolerance)),
         backend=_choice("run.backend", t.get("backend", d.backend), BACKENDS),
+        picard_tol=_in_range("run.picard_tol", t.get("picard_tol", d.picard_tol), 0.0, 1.0),
+        picard_max=_picard_max(t.get("picard_max", d.picard_max)),
+        linear_rtol=_in_range("run.linear_rtol", t.get("linear_rtol", d.linear_rtol), 0.0, 1.0),
     )
+
+
+def _picard_max(value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise SceneError(f"run.picard_max = {_fmt(value)} must be an integer >= 1")
+    return value
 
 
 def _diagnostics(value: Any) -> Diagnostics:

@@ -73,10 +73,14 @@ def resolve_stepper(name: str, adaptive: bool = False) -> StepperSpec:
     return spec
 
 
-def make_solver(spec: StepperSpec, pde, *, backend: str, adaptive: bool, tolerance: float):
-    """Instantiate the py-pde solver of ``spec`` for ``pde``."""
+def make_solver(spec: StepperSpec, pde, *, backend: str, adaptive: bool, tolerance: float,
+                **options):
+    """Instantiate the py-pde solver of ``spec`` for ``pde``; ``options`` go to solvers
+    that take them (the semi-implicit stepper: picard_tol, picard_max, linear_rtol)."""
     cls = SolverBase._subclasses[spec.solver]
     kwargs = {"backend": backend}
     if spec.adaptive:
         kwargs.update(adaptive=adaptive, tolerance=tolerance)
+    if spec.name == "semi-implicit":
+        kwargs.update(options)
     return cls(pde, **kwargs)

@@ -47,8 +47,8 @@ class SemiImplicitSolver(SolverBase):
 
     name = "semi-implicit"
 
-    def __init__(self, pde, *, backend: str = "numpy", picard_tol: float = 1e-6,
-                 picard_max: int = 30, linear_rtol: float = 1e-9, max_halvings: int = 8,
+    def __init__(self, pde, *, backend: str = "numpy", picard_tol: float = 1e-3,
+                 picard_max: int = 30, linear_rtol: float = 1e-8, max_halvings: int = 8,
                  **kwargs):
         super().__init__(pde, backend="numpy")
         self.picard_tol = picard_tol

@@ -132,7 +132,7 @@ def test_unknown_key_nested():
     d["run"]["t_ned"] = 1.0
     msg = error_of(d)
     assert msg == ("unknown scene key 'run.t_ned'; allowed keys in [run]: adaptive, backend, "
-                   "cfl, dt, save_every, stepper, t_end, tolerance")
+                   "cfl, dt, linear_rtol, picard_max, picard_tol, save_every, stepper, t_end, tolerance")
     d = powder()
     d["walls"]["y_lo"]["sped"] = 1.0
     msg = error_of(d)
@@ -408,3 +408,12 @@ def test_import_is_pure_python():
     result = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env,
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_semi_implicit_options_are_validated():
+    s = load_scene("paper-box", ["run.picard_tol=1e-4", "run.picard_max=12"])
+    assert s.run.picard_tol == 1e-4 and s.run.picard_max == 12
+    with pytest.raises(SceneError, match="run.picard_max"):
+        load_scene("paper-box", ["run.picard_max=0"])
+    with pytest.raises(SceneError, match="run.picard_tol"):
+        load_scene("paper-box", ["run.picard_tol=-1"])
