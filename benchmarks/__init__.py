@@ -1,0 +1,1 @@
+"""Benchmarks of pde_powder (run one with ``python -m benchmarks NAME``)."""

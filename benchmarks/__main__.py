@@ -1,0 +1,25 @@
+"""``python -m benchmarks NAME [--tiny] [--out DIR]``: run a named benchmark."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+BENCHMARKS = ("stepper_comparison",)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__)
+    parser.add_argument("name", choices=BENCHMARKS, help="benchmark to run")
+    parser.add_argument("--tiny", action="store_true",
+                        help="tiny grids, short runs, fewer repeats (a smoke test)")
+    parser.add_argument("--out", default="benchmarks/results",
+                        help="folder for the JSON and PNG (default: benchmarks/results)")
+    args = parser.parse_args(argv)
+    module = importlib.import_module(f"benchmarks.{args.name}")
+    module.run(tiny=args.tiny, out_dir=args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
