@@ -45,3 +45,23 @@ def test_viscous_force_is_affine_in_v():
     aff = V.viscous_force(np.zeros_like(v), 0.3, dx, bc_kind, bc_par, *faces)
     np.testing.assert_allclose(full, lin + aff, rtol=1e-12, atol=1e-12 * np.abs(full).max())
     assert np.abs(aff).max() > 0  # the moving walls do contribute
+
+
+def test_anderson_update_solves_a_linear_fixed_point_exactly():
+    """For an affine map G(x) = A x + c (contraction), Anderson(m) with m >= dim converges in
+    at most dim + 1 steps, unlike plain Picard."""
+    from pde_powder.stepping.semi_implicit import _anderson_update
+
+    rng = np.random.default_rng(7)
+    A = 0.9 * np.diag([0.99, 0.5, -0.7])
+    c = rng.standard_normal(3)
+    exact = np.linalg.solve(np.eye(3) - A, c)
+    x, xs, fs = np.zeros(3), [], []
+    for _ in range(5):
+        g = A @ x + c
+        x = _anderson_update(x, g, g - x, xs, fs, depth=4)
+    np.testing.assert_allclose(x, exact, rtol=1e-10)
+    y = np.zeros(3)
+    for _ in range(5):
+        y = A @ y + c
+    assert np.abs(y - exact).max() > 1e-2  # plain Picard is far from it
