@@ -111,6 +111,22 @@ def fill_ghosts(pad, t, bc_kind, bc_par):
 # face fluxes
 # ----------------------------------------------------------------------------
 @numba.njit(inline="always", cache=True)
+def _face_viscosity(grad, divv, p_f, mat):
+    """(mu, kap) in Pa s on a face from its velocity gradient, divergence and pressure."""
+    if mat[MAT_KIND] == KIND_POWDER:
+        # D = -sym(grad v); J2 is even in D so the sign does not matter
+        j2 = j2_invariant(
+            grad[0, 0], grad[1, 1], grad[2, 2],
+            0.5 * (grad[0, 1] + grad[1, 0]),
+            0.5 * (grad[1, 2] + grad[2, 1]),
+            0.5 * (grad[0, 2] + grad[2, 0]),
+        )
+        return frictional_viscosities(p_f, j2, divv, mat[MAT_SIN_PHI], mat[MAT_GDOT_MIN],
+                                      mat[MAT_MU_CAP])
+    return mat[MAT_MU_N], 0.0
+
+
+@numba.njit(inline="always", cache=True)
 def _face_gradient(flat, off, L, R, a, strides, inv_dx, grad):
     """grad[c, b] = d v_c / d x_b on the face between flat cells L and R (normal a);
     velocity components start at row ``off`` of ``flat``."""
@@ -140,12 +156,7 @@ def _faces_along(a, flat, pcell, shape, inv_dx, mat, periodic, flux):
     o1 = 0 if a == 1 else 1
     o2 = 0 if a == 2 else 1
     n_a = shape[a]
-    powder = mat[MAT_KIND] == KIND_POWDER
     rho_s = mat[MAT_RHO_S]
-    mu_n = mat[MAT_MU_N]
-    sin_phi = mat[MAT_SIN_PHI]
-    gdot_min = mat[MAT_GDOT_MIN]
-    mu_cap = mat[MAT_MU_CAP]
     viscous = mat[MAT_VISCOUS] != 0.0
     is_periodic = periodic[a]
     for i in numba.prange(nf0):
@@ -159,18 +170,7 @@ def _faces_along(a, flat, pcell, shape, inv_dx, mat, periodic, flux):
                 _face_gradient(flat, 1, L, R, a, strides, inv_dx, grad)
                 divv = grad[0, 0] + grad[1, 1] + grad[2, 2]
                 p_f = 0.5 * (pcell[L] + pcell[R])
-                if powder:
-                    # D = -sym(grad v); J2 is even in D so the sign does not matter
-                    j2 = j2_invariant(
-                        grad[0, 0], grad[1, 1], grad[2, 2],
-                        0.5 * (grad[0, 1] + grad[1, 0]),
-                        0.5 * (grad[1, 2] + grad[2, 1]),
-                        0.5 * (grad[0, 2] + grad[2, 0]),
-                    )
-                    mu, kap = frictional_viscosities(p_f, j2, divv, sin_phi, gdot_min, mu_cap)
-                else:
-                    mu = mu_n
-                    kap = 0.0
+                mu, kap = _face_viscosity(grad, divv, p_f, mat)
                 if not viscous:
                     mu = 0.0
                     kap = 0.0
@@ -188,16 +188,20 @@ def _faces_along(a, flat, pcell, shape, inv_dx, mat, periodic, flux):
                     flux[1 + c, i, j, k] = rho_s * m * v_f + t_ac
 
 
+@numba.njit(inline="always", cache=True)
+def _cell_pressure(eps, mat):
+    """Pressure (Pa) of the material ``mat`` at volume fraction ``eps``."""
+    if mat[MAT_KIND] == KIND_POWDER:
+        return pressure(eps, mat[MAT_FR], mat[MAT_EPS_MIN], mat[MAT_EPS_MAX], mat[MAT_ETA],
+                        mat[MAT_P], mat[MAT_DELTA])
+    return pressure_newtonian(eps, mat[MAT_RHO_S], mat[MAT_C], mat[MAT_EPS0])
+
+
 @numba.njit(cache=True)
 def cell_pressure(flat, mat, out):
     """Pressure (Pa) of every padded cell from its eps."""
-    if mat[MAT_KIND] == KIND_POWDER:
-        for idx in range(flat.shape[1]):
-            out[idx] = pressure(flat[0, idx], mat[MAT_FR], mat[MAT_EPS_MIN], mat[MAT_EPS_MAX],
-                                mat[MAT_ETA], mat[MAT_P], mat[MAT_DELTA])
-    else:
-        for idx in range(flat.shape[1]):
-            out[idx] = pressure_newtonian(flat[0, idx], mat[MAT_RHO_S], mat[MAT_C], mat[MAT_EPS0])
+    for idx in range(flat.shape[1]):
+        out[idx] = _cell_pressure(flat[0, idx], mat)
 
 
 @numba.njit(cache=True)

@@ -19,24 +19,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .fv_kernel import (
-    BC_PERIODIC,
-    KIND_POWDER,
-    MAT_EPS_MAX,
-    MAT_EPS_MIN,
-    MAT_DELTA,
-    MAT_ETA,
-    MAT_FR,
-    MAT_GDOT_MIN,
-    MAT_KIND,
-    MAT_MU_CAP,
-    MAT_MU_N,
-    MAT_P,
-    MAT_SIN_PHI,
-    _face_gradient,
-    fill_ghosts,
-)
-from .rheology import frictional_viscosities, j2_invariant, pressure
+from .fv_kernel import BC_PERIODIC, _cell_pressure, _face_gradient, _face_viscosity, fill_ghosts
 
 
 @numba.njit(cache=True, parallel=True)
@@ -52,7 +35,6 @@ def _faces(a, flat, shape, inv_dx, mat, mode, visc, flux):
     o1 = 0 if a == 1 else 1
     o2 = 0 if a == 2 else 1
     nf0, nf1, nf2 = visc.shape[1], visc.shape[2], visc.shape[3]
-    powder = mat[MAT_KIND] == KIND_POWDER
     for i in numba.prange(nf0):
         grad = np.empty((3, 3))
         for j in range(nf1):
@@ -62,22 +44,9 @@ def _faces(a, flat, shape, inv_dx, mat, mode, visc, flux):
                 _face_gradient(flat, 1, L, R, a, strides, inv_dx, grad)
                 divv = grad[0, 0] + grad[1, 1] + grad[2, 2]
                 if mode == 0:
-                    if powder:
-                        p_l = pressure(flat[0, L], mat[MAT_FR], mat[MAT_EPS_MIN], mat[MAT_EPS_MAX],
-                                       mat[MAT_ETA], mat[MAT_P], mat[MAT_DELTA])
-                        p_r = pressure(flat[0, R], mat[MAT_FR], mat[MAT_EPS_MIN], mat[MAT_EPS_MAX],
-                                       mat[MAT_ETA], mat[MAT_P], mat[MAT_DELTA])
-                        j2 = j2_invariant(
-                            grad[0, 0], grad[1, 1], grad[2, 2],
-                            0.5 * (grad[0, 1] + grad[1, 0]),
-                            0.5 * (grad[1, 2] + grad[2, 1]),
-                            0.5 * (grad[0, 2] + grad[2, 0]),
-                        )
-                        mu, kap = frictional_viscosities(0.5 * (p_l + p_r), j2, divv,
-                                                         mat[MAT_SIN_PHI], mat[MAT_GDOT_MIN],
-                                                         mat[MAT_MU_CAP])
-                    else:
-                        mu, kap = mat[MAT_MU_N], 0.0
+                    p_l = _cell_pressure(flat[0, L], mat)
+                    p_r = _cell_pressure(flat[0, R], mat)
+                    mu, kap = _face_viscosity(grad, divv, 0.5 * (p_l + p_r), mat)
                     visc[0, i, j, k] = mu
                     visc[1, i, j, k] = kap
                 else:
