@@ -193,9 +193,6 @@ class FreeSurfaceBC(PowderWallBC):
     names = ["free_surface"]
     kind = BC_FREE_SURFACE
 
-    def kernel_code(self) -> tuple[int, np.ndarray]:
-        return BC_FREE_SURFACE, np.array([0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
-
     def get_mathematical_representation(self, field_name: str = "v") -> str:
         ax = self.grid.axes[self.axis]
         return f"{field_name}_{ax} = 0, d{field_name}_t/d{ax} = 0 at {ax}={self.axis_coord}"

@@ -127,6 +127,17 @@ def _face_viscosity(grad, divv, p_f, mat):
 
 
 @numba.njit(inline="always", cache=True)
+def _face_layout(a, shape):
+    """Flat-index layout of the faces normal to axis ``a`` on a padded grid of interior
+    ``shape``: strides st0, st1 of axes 0, 1 (axis 2 has stride 1), the stride along a,
+    and the offsets o0, o1, o2 of the left cell of face 0."""
+    st0 = (shape[1] + 2) * (shape[2] + 2)
+    st1 = shape[2] + 2
+    sa = st0 if a == 0 else (st1 if a == 1 else 1)
+    return st0, st1, sa, (0 if a == 0 else 1), (0 if a == 1 else 1), (0 if a == 2 else 1)
+
+
+@numba.njit(inline="always", cache=True)
 def _face_gradient(flat, off, L, R, a, strides, inv_dx, grad):
     """grad[c, b] = d v_c / d x_b on the face between flat cells L and R (normal a);
     velocity components start at row ``off`` of ``flat``."""
@@ -146,15 +157,9 @@ def _face_gradient(flat, off, L, R, a, strides, inv_dx, grad):
 @numba.njit(cache=True, parallel=True)
 def _faces_along(a, flat, pcell, shape, inv_dx, mat, periodic, flux):
     """Fluxes through the faces normal to axis ``a`` into ``flux`` (4, nf0, nf1, nf2)."""
-    n0, n1, n2 = shape
-    st0 = (n1 + 2) * (n2 + 2)
-    st1 = n2 + 2
+    st0, st1, sa, o0, o1, o2 = _face_layout(a, shape)
     strides = (st0, st1, 1)
-    sa = strides[a]
     nf0, nf1, nf2 = flux.shape[1], flux.shape[2], flux.shape[3]
-    o0 = 0 if a == 0 else 1
-    o1 = 0 if a == 1 else 1
-    o2 = 0 if a == 2 else 1
     n_a = shape[a]
     rho_s = mat[MAT_RHO_S]
     viscous = mat[MAT_VISCOUS] != 0.0

@@ -19,21 +19,22 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .fv_kernel import BC_PERIODIC, _cell_pressure, _face_gradient, _face_viscosity, fill_ghosts
+from .fv_kernel import (
+    BC_PERIODIC,
+    _cell_pressure,
+    _face_gradient,
+    _face_layout,
+    _face_viscosity,
+    fill_ghosts,
+)
 
 
 @numba.njit(cache=True, parallel=True)
 def _faces(a, flat, shape, inv_dx, mat, mode, visc, flux):
     """mode 0: face viscosities of the padded state ``flat`` into ``visc``;
     mode 1: viscous momentum flux (Pa) with the given ``visc`` into ``flux``."""
-    n0, n1, n2 = shape
-    st0 = (n1 + 2) * (n2 + 2)
-    st1 = n2 + 2
+    st0, st1, sa, o0, o1, o2 = _face_layout(a, shape)
     strides = (st0, st1, 1)
-    sa = strides[a]
-    o0 = 0 if a == 0 else 1
-    o1 = 0 if a == 1 else 1
-    o2 = 0 if a == 2 else 1
     nf0, nf1, nf2 = visc.shape[1], visc.shape[2], visc.shape[3]
     for i in numba.prange(nf0):
         grad = np.empty((3, 3))
