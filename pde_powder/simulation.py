@@ -114,11 +114,30 @@ class Simulation:
                 limits["acoustic"] = 1.0 / (1.0 / limits["acoustic"] + rate)
         return limits
 
+    @property
+    def implicit_pressure(self) -> bool:
+        """Whether the stepper treats the pressure implicitly (no acoustic step limit)."""
+        return self.stepper.name == "semi-implicit" and self.scene.run.pressure == "implicit"
+
     def _choose_dt(self) -> float:
+        """Fixed step, or the first step of an adaptive run (s)."""
         run = self.scene.run
         if run.dt is not None:
             return float(run.dt)
-        return choose_dt(self.limits, self.stepper, run.cfl, sync_interval=run.save_every)
+        limits = dict(self.limits)
+        if self.implicit_pressure and not run.adaptive:
+            limits["acoustic"] = math.inf
+        dt = choose_dt(limits, self.stepper, run.cfl, sync_interval=run.save_every)
+        return min(dt, run.dt_max) if run.dt_max is not None else dt
+
+    def breakpoints(self) -> tuple[tuple[float, float], ...]:
+        """(phase, interval) in s of the square-wave wall switches: adaptive steps land on
+        them and keep no error history across them."""
+        points = set()
+        for _, wall in self.scene.walls.items():
+            if wall.moving and wall.waveform == "square":
+                points.add((float(wall.phase or 0.0), float(wall.period) / 2.0))
+        return tuple(sorted(points))
 
     def tracker_interval(self) -> float:
         """Interval (s) of diagnostics: divides run.save_every so that the guard runs
@@ -152,7 +171,12 @@ class Simulation:
         solver = make_solver(self.stepper, self.pde, backend=run.backend,
                              adaptive=run.adaptive, tolerance=run.tolerance,
                              picard_tol=run.picard_tol, picard_max=run.picard_max,
-                             linear_rtol=run.linear_rtol)
+                             linear_rtol=run.linear_rtol,
+                             implicit_pressure=run.pressure == "implicit",
+                             preconditioner=run.preconditioner, cfl=run.cfl,
+                             v_ref=self.scene.reference_speed,
+                             dt_max=run.dt_max if run.dt_max is not None else run.save_every,
+                             dt_min=run.dt_min, breakpoints=self.breakpoints())
         controller = Controller(solver, t_range=run.t_end, tracker=ordered)
         state = self.state0.copy()
         threads_before = numba.get_num_threads()

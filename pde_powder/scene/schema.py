@@ -23,6 +23,11 @@ WAVEFORMS = ("square", "sine", "cosine", "constant")
 MATERIAL_KINDS = ("powder", "newtonian")
 INITIAL_KINDS = ("uniform", "hydrostatic")
 BACKENDS = ("numba", "numpy")
+#: run.pressure of the semi-implicit stepper
+PRESSURE_TREATMENTS = ("implicit", "explicit")
+#: run.preconditioner of the semi-implicit stepper (the registry of
+#: pde_powder.stepping.preconditioners; a test keeps the two equal)
+PRECONDITIONER_NAMES = ("amg", "jacobi")
 DEFAULT_TRACKERS = ("mass_drift", "max_speed", "instability_guard")
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
 #: default minimal shear rate (1/s): wall speed 0.13e-3 m/s over the box height 0.0508 m
@@ -205,8 +210,12 @@ class Run:
     so a second run compiles nothing) or "numba" (py-pde jit-compiles the whole
     stepper, about a minute on every run, for tiny grids with many steps).
     The semi-implicit stepper also reads picard_tol (relative change of v that ends the
-    Picard iterations), picard_max (iterations before the step is halved) and
-    linear_rtol (relative residual of each GMRES solve)."""
+    Picard iterations), picard_max (iterations before the step is halved),
+    linear_rtol (relative residual of each GMRES solve), pressure ("implicit":
+    linearised pressure in the implicit solve, the step is bound by advection only;
+    "explicit": bound by the acoustic limit), preconditioner ("jacobi" | "amg") and,
+    with adaptive = true, tolerance (local error of a step relative to the wall speed),
+    cfl (target Courant number of the actual velocity), dt_max and dt_min (s)."""
 
     t_end: float
     save_every: float
@@ -218,6 +227,10 @@ class Run:
     picard_tol: float = 1e-3
     picard_max: int = 30
     linear_rtol: float = 1e-8
+    pressure: str = "implicit"
+    preconditioner: str = "jacobi"
+    dt_max: float | None = None
+    dt_min: float = 1e-9
     backend: str = "numpy"
 
 
@@ -543,6 +556,11 @@ def _run(value: Any) -> Run:
         picard_tol=_in_range("run.picard_tol", t.get("picard_tol", d.picard_tol), 0.0, 1.0),
         picard_max=_picard_max(t.get("picard_max", d.picard_max)),
         linear_rtol=_in_range("run.linear_rtol", t.get("linear_rtol", d.linear_rtol), 0.0, 1.0),
+        pressure=_choice("run.pressure", t.get("pressure", d.pressure), PRESSURE_TREATMENTS),
+        preconditioner=_choice("run.preconditioner", t.get("preconditioner", d.preconditioner),
+                               PRECONDITIONER_NAMES),
+        dt_max=None if t.get("dt_max") is None else _positive("run.dt_max", t["dt_max"], "s"),
+        dt_min=_positive("run.dt_min", t.get("dt_min", d.dt_min), "s"),
     )
 
 

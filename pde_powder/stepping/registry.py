@@ -48,9 +48,10 @@ STEPPERS: dict[str, StepperSpec] = {
                     "py-pde classical RK4 (fixed) / Runge-Kutta-Fehlberg 4(5) (adaptive)"),
         StepperSpec("adams-bashforth", "adams-bashforth", False, 0.5, 0.0,
                     "py-pde 2-step Adams-Bashforth (2nd order, fixed step)"),
-        StepperSpec("semi-implicit", "semi-implicit", False, math.inf, 2.0,
-                    "ours: implicit viscous stress (Picard + GMRES), explicit pressure and "
-                    "advection, forward-backward (1st order)"),
+        StepperSpec("semi-implicit", "semi-implicit", True, math.inf, 2.0,
+                    "ours: implicit viscous stress (Picard + GMRES) and linearised implicit "
+                    "pressure (run.pressure), explicit advection (1st order); adaptive: "
+                    "local-error, Courant-number and Picard-effort step control"),
     )
 }
 """dict: scene name -> :class:`StepperSpec`"""
@@ -76,7 +77,8 @@ def resolve_stepper(name: str, adaptive: bool = False) -> StepperSpec:
 def make_solver(spec: StepperSpec, pde, *, backend: str, adaptive: bool, tolerance: float,
                 **options):
     """Instantiate the py-pde solver of ``spec`` for ``pde``; ``options`` go to solvers
-    that take them (the semi-implicit stepper: picard_tol, picard_max, linear_rtol)."""
+    that take them (the semi-implicit stepper: picard_tol, picard_max, linear_rtol,
+    implicit_pressure, preconditioner, cfl, v_ref, dt_max, dt_min, breakpoints)."""
     cls = SolverBase._subclasses[spec.solver]
     kwargs = {"backend": backend}
     if spec.adaptive:

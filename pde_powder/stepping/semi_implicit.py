@@ -26,12 +26,15 @@ and the count is kept in ``info["semi_implicit"]["retries"]``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pde.solvers.base import ConvergenceError, SolverBase
 from scipy.sparse.linalg import LinearOperator, gmres
 
 from ..physics import fv_kernel as K
 from ..physics import viscous_ops as V
+from .preconditioners import make_preconditioner
 
 
 def _anderson_update(x, g_x, resid, xs, fs, depth):
@@ -74,8 +77,22 @@ class SemiImplicitSolver(SolverBase):
 
     def __init__(self, pde, *, backend: str = "numpy", picard_tol: float = 1e-3,
                  picard_max: int = 30, linear_rtol: float = 1e-8, max_halvings: int = 8,
-                 anderson: int = 4, **kwargs):
+                 anderson: int = 4, implicit_pressure: bool = True,
+                 preconditioner: str = "amg", rebuild_iters: int = 25,
+                 adaptive: bool = False, tolerance: float = 1e-3, cfl: float = 0.5,
+                 v_ref: float = 0.0, dt_max: float = math.inf, dt_min: float = 1e-9,
+                 breakpoints: tuple = (), **kwargs):
         super().__init__(pde, backend="numpy")
+        self.adaptive = adaptive
+        self.tolerance = tolerance
+        self.cfl = cfl
+        self.v_ref = v_ref
+        self.dt_max = dt_max
+        self.dt_min = dt_min
+        self.breakpoints = tuple(breakpoints)
+        self.implicit_pressure = implicit_pressure
+        self.preconditioner = preconditioner
+        self.rebuild_iters = rebuild_iters
         self.picard_tol = picard_tol
         self.picard_max = picard_max
         self.linear_rtol = linear_rtol
@@ -83,6 +100,20 @@ class SemiImplicitSolver(SolverBase):
         self.anderson = anderson
 
     def _make_single_step_fixed_dt(self, state, dt: float):
+        advance = self._make_advance(state)
+        stats = self.info["semi_implicit"]
+
+        def single_step(state_data: np.ndarray, t: float) -> np.ndarray:
+            """One step of dt; a step whose Picard or GMRES iterations fail is redone as
+            two half steps (recursively, at most ``max_halvings`` times)."""
+            advance(state_data, t, dt, 0)
+            stats["steps"] += 1
+            return state_data
+
+        return single_step
+
+    def _make_advance(self, state):
+        """``advance(state_data, t, h, depth)``: one step of h in place, halved on failure."""
         grid = state.grid
         dx, g, mat, kind, par = self.pde.kernel_args(grid)
         mat_exp = mat.copy()
@@ -99,14 +130,11 @@ class SemiImplicitSolver(SolverBase):
         picard_tol, picard_max, rtol = self.picard_tol, self.picard_max, self.linear_rtol
         max_halvings = self.max_halvings
         anderson = self.anderson
+        implicit_pressure = self.implicit_pressure
+        precond = make_preconditioner(self.preconditioner, shape, dx, kind)
+        rebuild_iters = self.rebuild_iters
         stats["retries"] = 0
-
-        def single_step(state_data: np.ndarray, t: float) -> np.ndarray:
-            """One step of dt; a step whose Picard or GMRES iterations fail is redone as
-            two half steps (recursively, at most ``max_halvings`` times)."""
-            advance(state_data, t, dt, 0)
-            stats["steps"] += 1
-            return state_data
+        stats["precond_setups"] = 0
 
         def advance(state_data, t, h, depth):
             backup = state_data.copy()
@@ -130,13 +158,17 @@ class SemiImplicitSolver(SolverBase):
             trial = np.empty_like(state_data)
             trial[0] = eps0
             change = np.inf
+            last_count = 0
             xs: list[np.ndarray] = []
             fs: list[np.ndarray] = []
             for it in range(1, picard_max + 1):
                 trial[1:] = x
                 V.face_viscosities(trial, t1, dx, mat, kind, par, *faces)
+                if implicit_pressure:
+                    V.add_pressure_stiffness(eps0, dt, mat, kind, par, *faces)
                 b = rhs0 + scale * V.viscous_force(zeros, t1, dx, kind, par, *faces)
-                diag = V.jacobi_diagonal(eps0, dx, *faces, scale).ravel()
+                if it == 1 or precond.name == "jacobi" or last_count > rebuild_iters:
+                    precond.update(eps0, faces, scale)
 
                 def matvec(y):
                     y = y.reshape(x.shape)
@@ -148,9 +180,10 @@ class SemiImplicitSolver(SolverBase):
                     count[0] += 1
 
                 A = LinearOperator((n, n), matvec=matvec, dtype=float)
-                M = LinearOperator((n, n), matvec=lambda y: y / diag, dtype=float)
                 sol, info = gmres(A, b.ravel(), x0=x.ravel(), rtol=rtol, atol=0.0, restart=60,
-                                  maxiter=200, M=M, callback=callback, callback_type="pr_norm")
+                                  maxiter=200, M=precond.operator(), callback=callback,
+                                  callback_type="pr_norm")
+                last_count = count[0]
                 if info != 0:
                     raise ConvergenceError(
                         f"semi-implicit: GMRES did not converge at t = {t:.6g} s (info {info}); "
@@ -175,5 +208,105 @@ class SemiImplicitSolver(SolverBase):
             stats["picard_max"] = max(stats["picard_max"], it)
             stats["picard_total"] += it
             stats["picard_change"] = change
+            stats["precond_setups"] = precond.setups
 
-        return single_step
+        return advance
+
+    # ------------------------------------------------------------------
+    def _make_inner_stepper(self, state):
+        """Fixed steps (py-pde's loop) or, with ``adaptive``, our step-size controller."""
+        if not self.adaptive:
+            return super()._make_inner_stepper(state)
+        advance = self._make_advance(state)
+        post_step_hook = self._make_post_step_hook(state)
+        stats = self.info["semi_implicit"]
+        stats.update(rejected=0, dt_min_used=math.inf, dt_max_used=0.0)
+        self.info["dt_adaptive"] = True
+        dx = np.asarray(state.grid.discretization, dtype=float)
+        active = np.array([n > 1 for n in state.grid.shape])
+        inv_dx = np.where(active, 1.0 / dx, 0.0)
+        mat = self.pde.mat
+        eps_max = mat[K.MAT_EPS_MAX] if mat[K.MAT_KIND] == K.KIND_POWDER else math.inf
+        ctl = {"dt": float(self.info["dt"]), "rate_prev": None}
+        tol, cfl, dt_max, dt_min = self.tolerance, self.cfl, self.dt_max, self.dt_min
+        breakpoints = self.breakpoints
+
+        def next_break(t, t_end):
+            t_b = t_end
+            for phase, interval in breakpoints:
+                k = math.floor((t - phase) / interval + 1e-9) + 1
+                t_b = min(t_b, phase + k * interval)
+            return t_b
+
+        def adaptive_stepper(state_data: np.ndarray, t_start: float, t_end: float) -> float:
+            """Advance from t_start to exactly t_end with controlled steps (see
+            :meth:`step_size_control`)."""
+            t = t_start
+            while t < t_end - 1e-12 * max(1.0, abs(t_end)):
+                t_b = next_break(t, t_end)
+                h = min(ctl["dt"], dt_max, t_b - t)
+                if t_b - (t + h) < 0.2 * h:  # do not leave a sliver before a breakpoint
+                    h = t_b - t
+                backup = state_data.copy()
+                advance(state_data, t, h, 0)
+                accept, h_new, err = self.step_size_control(backup, state_data, h, ctl,
+                                                            inv_dx, eps_max)
+                if not accept:
+                    stats["rejected"] += 1
+                    state_data[...] = backup
+                    if h_new < dt_min:
+                        raise ConvergenceError(
+                            f"semi-implicit: step {h_new:.3g} s below run.dt_min at "
+                            f"t = {t:.6g} s (error estimate {err:.3g}); the flow changes "
+                            "faster than the controller can follow")
+                    ctl["dt"] = h_new
+                    continue
+                t += h
+                stats["steps"] += 1
+                stats["dt_min_used"] = min(stats["dt_min_used"], h)
+                stats["dt_max_used"] = max(stats["dt_max_used"], h)
+                stats["dt_last"] = h
+                ctl["dt"] = max(h_new, dt_min)
+                if abs(t - t_b) < 1e-12 * max(1.0, abs(t)) and t_b < t_end:
+                    ctl["rate_prev"] = None  # the walls jump here: no history across it
+                state_data, self.info["post_step_data"] = post_step_hook(
+                    state_data, t, self.info["post_step_data"])
+                self.info["steps"] += 1
+            self.info["dt"] = ctl["dt"]
+            return t
+
+        return adaptive_stepper
+
+    def step_size_control(self, old, new, h, ctl, inv_dx, eps_max):
+        """Accept or reject the step old -> new of h (s) and propose the next step (s).
+
+        - error: the local error of the first-order step, estimated from the change of
+          the velocity rate between this and the previous step,
+          ``h/2 max|(v^{n+1}-v^n)/h - (v^n-v^{n-1})/h_prev|``, relative to the wall speed
+          ``v_ref``; without a previous step (start, after a wall switch) the whole change
+          ``max|v^{n+1}-v^n|/2`` counts, so steps start small after every switch;
+          accepted if it is below ``tolerance``; next step ``h * 0.9 sqrt(tol / err)``
+          (within 0.2..2 h);
+        - target Courant number: ``h <= cfl / max sum_a |v_a| / dx_a`` of the new state;
+        - eps must stay in (0, eps_max) and change by at most 0.02 per step (the
+          linearised implicit pressure is accurate only for small changes);
+        - Picard effort: more than half of ``picard_max`` iterations shrinks the next step.
+        """
+        stats = self.info["semi_implicit"]
+        v_ref = self.v_ref if self.v_ref > 0 else max(float(np.abs(new[1:]).max()), 1e-12)
+        rate = (new[1:] - old[1:]) / h
+        if ctl["rate_prev"] is None:
+            err = 0.5 * h * float(np.abs(rate).max()) / v_ref
+        else:
+            err = 0.5 * h * float(np.abs(rate - ctl["rate_prev"]).max()) / v_ref
+        d_eps = float(np.abs(new[0] - old[0]).max())
+        bad_eps = not (np.all(new[0] > 0) and np.all(new[0] < eps_max)) or d_eps > 0.02
+        factor = 2.0 if err == 0 else min(2.0, max(0.2, 0.9 * math.sqrt(self.tolerance / err)))
+        if stats["picard_last"] > self.picard_max // 2:
+            factor = min(factor, 0.7)
+        adv = float(np.max(sum(np.abs(new[1 + a]) * inv_dx[a] for a in range(3))))
+        h_cfl = self.cfl / adv if adv > 0 else math.inf
+        if bad_eps or err > self.tolerance or h > 1.5 * h_cfl:
+            return False, min(h * min(factor, 0.5 if bad_eps else 1.0), h_cfl), err
+        ctl["rate_prev"] = rate
+        return True, min(h * factor, h_cfl), err

@@ -1,0 +1,166 @@
+"""Preconditioners for the implicit momentum system of the semi-implicit stepper.
+
+The system is ``eps x - s f(x) = b`` (``s = dt / rho_s``) with the frozen-viscosity force
+``f`` of :mod:`pde_powder.physics.viscous_ops` (implicit pressure included as a bulk
+viscosity). Two preconditioners, registered by name in :data:`PRECONDITIONERS`:
+
+- ``jacobi``: the diagonal of the compact part of the operator;
+- ``amg``: algebraic multigrid (pyamg, classical Ruge-Stueben) on the *compact part*:
+  for each velocity component c the 7-point operator
+
+      eps x_c + s sum_a [w_a^+ (x_c - x_c^{+a}) + w_a^- (x_c - x_c^{-a})] / dx_a^2,
+      w_a = mu_f + [a == c] (kap_f + mu_f / 3)
+
+  with the face viscosities (Pa s) of the current Picard iterate, i.e. the full operator
+  without the cross-derivative couplings. The three scalar problems are decoupled
+  Poisson-like problems with strongly varying coefficients (the frictional viscosity
+  varies by orders of magnitude between flowing and dead zones), where AMG keeps the
+  Krylov iteration count nearly independent of the grid while Jacobi's grows with it.
+  pyamg is a well-kept AMG implementation; writing our own multigrid would not beat it.
+
+Boundary rows follow the ghost-cell rules with the walls at rest: a ghost equal to minus
+the interior value (no-slip walls, the normal component at a free surface) adds ``2 w /
+dx^2`` to the diagonal, a mirrored ghost (tangential components at a free surface) adds
+nothing, and periodic axes wrap.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import LinearOperator
+
+from ..physics.fv_kernel import BC_FREE_SURFACE, BC_PERIODIC
+
+
+def _face_weight(faces, a: int, c: int) -> np.ndarray:
+    mu, kap = faces[a]
+    return mu + (kap + mu / 3.0 if a == c else 0.0)
+
+
+def compact_matrices(eps: np.ndarray, dx, faces, scale: float, bc_kind) -> list[sp.csr_matrix]:
+    """The compact operators (one CSR matrix per velocity component, see module docstring).
+
+    Args:
+        eps: (nx, ny, nz) volume fraction
+        dx: cell sizes (m)
+        faces: (vx, vy, vz) face arrays of (mu, kap) in Pa s, as in
+            :func:`pde_powder.physics.viscous_ops.face_arrays`
+        scale: dt / rho_s (m^3 s / kg)
+        bc_kind: side codes (x-, x+, y-, y+, z-, z+)
+    """
+    shape = eps.shape
+    n = eps.size
+    index = np.arange(n).reshape(shape)
+    mats = []
+    for c in range(3):
+        diag = eps.astype(float).ravel().copy()
+        rows, cols, vals = [], [], []
+        for a in range(3):
+            w = _face_weight(faces, a, c) * (scale / dx[a] ** 2)
+            m = shape[a]
+            inner = np.take(w, range(1, m), axis=a)  # faces between cells k-1 and k
+            lo_cells = np.take(index, range(0, m - 1), axis=a).ravel()
+            hi_cells = np.take(index, range(1, m), axis=a).ravel()
+            wi = inner.ravel()
+            np.add.at(diag, lo_cells, wi)
+            np.add.at(diag, hi_cells, wi)
+            rows += [lo_cells, hi_cells]
+            cols += [hi_cells, lo_cells]
+            vals += [-wi, -wi]
+            first = np.take(index, [0], axis=a).ravel()
+            last = np.take(index, [m - 1], axis=a).ravel()
+            w_lo = np.take(w, [0], axis=a).ravel()
+            w_hi = np.take(w, [m], axis=a).ravel()
+            if bc_kind[2 * a] == BC_PERIODIC:
+                # faces 0 and m are the same periodic face; count it once
+                if m > 1:
+                    np.add.at(diag, first, w_lo)
+                    np.add.at(diag, last, w_lo)
+                    rows += [first, last]
+                    cols += [last, first]
+                    vals += [-w_lo, -w_lo]
+                continue
+            for side, cells, wb in ((2 * a, first, w_lo), (2 * a + 1, last, w_hi)):
+                mirrored = bc_kind[side] == BC_FREE_SURFACE and c != a
+                if not mirrored:
+                    np.add.at(diag, cells, 2.0 * wb)
+        rows.append(np.arange(n))
+        cols.append(np.arange(n))
+        vals.append(diag)
+        mat = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                            shape=(n, n)).tocsr()
+        mats.append(mat)
+    return mats
+
+
+class Preconditioner:
+    """Base: ``update`` with the current face viscosities, then ``operator`` for GMRES."""
+
+    name = "base"
+
+    def __init__(self, shape, dx, bc_kind):
+        self.shape = tuple(shape)
+        self.dx = np.asarray(dx, dtype=float)
+        self.bc_kind = np.asarray(bc_kind)
+        self.n_cells = int(np.prod(shape))
+        self.setups = 0
+
+    def update(self, eps, faces, scale) -> None:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def apply(self, r: np.ndarray) -> np.ndarray:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def operator(self) -> LinearOperator:
+        """scipy LinearOperator applying the preconditioner (an approximate inverse)."""
+        n = 3 * self.n_cells
+        return LinearOperator((n, n), matvec=self.apply, dtype=float)
+
+
+class JacobiPreconditioner(Preconditioner):
+    """Inverse of the compact operator's diagonal (cheap; iterations grow with the grid)."""
+
+    name = "jacobi"
+
+    def update(self, eps, faces, scale) -> None:
+        mats = compact_matrices(eps, self.dx, faces, scale, self.bc_kind)
+        self.inv_diag = np.concatenate([1.0 / m.diagonal() for m in mats])
+        self.setups += 1
+
+    def apply(self, r):
+        return r * self.inv_diag
+
+
+class AMGPreconditioner(Preconditioner):
+    """One V-cycle of classical AMG per velocity component on the compact operator."""
+
+    name = "amg"
+
+    def update(self, eps, faces, scale) -> None:
+        import pyamg
+
+        mats = compact_matrices(eps, self.dx, faces, scale, self.bc_kind)
+        self.solvers = [pyamg.ruge_stuben_solver(m, max_coarse=200) for m in mats]
+        self.cycles = [ml.aspreconditioner(cycle="V") for ml in self.solvers]
+        self.setups += 1
+
+    def apply(self, r):
+        n = self.n_cells
+        return np.concatenate([self.cycles[c].matvec(r[c * n:(c + 1) * n]) for c in range(3)])
+
+
+PRECONDITIONERS: dict[str, type[Preconditioner]] = {
+    cls.name: cls for cls in (JacobiPreconditioner, AMGPreconditioner)
+}
+"""dict: ``run.preconditioner`` name -> class"""
+
+
+def make_preconditioner(name: str, shape, dx, bc_kind) -> Preconditioner:
+    """Instantiate the preconditioner ``name``; clear error listing the registered ones."""
+    try:
+        cls = PRECONDITIONERS[name]
+    except KeyError:
+        raise ValueError(f"run.preconditioner = {name!r} is not registered; choose from "
+                         f"{sorted(PRECONDITIONERS)}") from None
+    return cls(shape, dx, bc_kind)
