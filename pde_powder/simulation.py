@@ -31,6 +31,10 @@ from .stepping import choose_dt, make_solver, resolve_stepper
 PARALLEL_MIN_CELLS = 20_000
 """int: grids with fewer cells run the kernel on one thread"""
 
+MAX_STEPS = 1e9
+"""float: a fixed run.dt that needs more steps than this to reach run.t_end is refused
+(at a microsecond per step that is a quarter of an hour; such a run looks hung)"""
+
 
 @dataclass
 class RunResult:
@@ -117,8 +121,21 @@ class Simulation:
     def _choose_dt(self) -> float:
         run = self.scene.run
         if run.dt is not None:
+            steps = run.t_end / run.dt
+            if not run.adaptive and steps > MAX_STEPS:
+                raise SceneError(
+                    f"run.dt = {run.dt!r} s needs {steps:.3g} steps to reach run.t_end = "
+                    f"{run.t_end!r} s (more than {MAX_STEPS:.0e}): increase run.dt or "
+                    "reduce run.t_end")
             return float(run.dt)
-        return choose_dt(self.limits, self.stepper, run.cfl, sync_interval=run.save_every)
+        try:
+            return choose_dt(self.limits, self.stepper, run.cfl, sync_interval=run.save_every)
+        except ValueError:
+            # e.g. grid.cells = [1, 1, 1] at rest: no axis with two cells, nothing limits dt
+            lim = ", ".join(f"{k} {v:.3g} s" for k, v in self.limits.items())
+            raise SceneError(
+                f"no finite automatic time step for grid.cells = {list(self.grid.shape)} "
+                f"(stability limits: {lim}); set run.dt (s) or use more cells") from None
 
     def tracker_interval(self) -> float:
         """Interval (s) of diagnostics: divides run.save_every so that the guard runs
