@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -91,6 +92,7 @@ class Simulation:
         self.progress = scene.diagnostics.progress if progress is None else progress
         self.limits = self.initial_limits()
         self.dt = self._choose_dt()
+        self._warn_if_above_limit()
         # a parallel region costs more than it saves on small grids (and threads
         # spinning on a shared machine slow everyone down)
         n_cells = int(np.prod(self.grid.shape))
@@ -136,6 +138,25 @@ class Simulation:
             raise SceneError(
                 f"no finite automatic time step for grid.cells = {list(self.grid.shape)} "
                 f"(stability limits: {lim}); set run.dt (s) or use more cells") from None
+
+    def _warn_if_above_limit(self) -> None:
+        """Warn when a fixed run.dt exceeds the stepper's stability limit: the guard stops
+        a blow-up, but a run of only a few such steps can end with a finite, valid-looking
+        and wrong state (e.g. run.dt = run.t_end)."""
+        run = self.scene.run
+        if run.dt is None or run.adaptive:
+            return
+        try:
+            dt_stable = choose_dt(self.limits, self.stepper, 1.0)
+        except ValueError:  # no finite limit: nothing to compare with
+            return
+        if self.dt > dt_stable:
+            lim = ", ".join(f"{k} {v:.3g} s" for k, v in self.limits.items())
+            warnings.warn(
+                f"run.dt = {self.dt!r} s is {self.dt / dt_stable:.3g} times the stability limit "
+                f"{dt_stable:.3g} s of run.stepper = {self.stepper.name!r} (limits: {lim}); "
+                "expect a blow-up, or an inaccurate state if the run has few steps",
+                RuntimeWarning, stacklevel=3)
 
     def tracker_interval(self) -> float:
         """Interval (s) of diagnostics: divides run.save_every so that the guard runs

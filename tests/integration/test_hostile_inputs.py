@@ -16,6 +16,7 @@ import math
 import signal
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -158,9 +159,22 @@ def test_tiny_step_over_a_long_run_is_refused_not_hung():
 def test_huge_step(stepper, tmp_path):
     scene = load_scene("glycerin-box", SMALL + [
         "run.dt=0.5", "run.t_end=0.5", "run.save_every=0.5", f'run.stepper="{stepper}"'])
-    sim = Simulation(scene, tmp_path / "run.h5", progress=False)
-    kind, result = run_or_stop(scene, tmp_path / "run.h5")
+    # 0.5 s is hundreds of times the acoustic limit (about 1e-3 s here): say so up front,
+    # because one such step can end in a finite, valid-looking state
+    with pytest.warns(RuntimeWarning, match="run.dt = 0.5 s is .* times the stability limit"):
+        sim = Simulation(scene, tmp_path / "run.h5", progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        kind, result = run_or_stop(scene, tmp_path / "run.h5")
     assert_valid_finish(kind, result, scene, tmp_path / "run.h5", sim.state0)
+
+
+def test_step_within_the_limit_does_not_warn():
+    scene = load_scene("glycerin-box", SMALL + ["run.dt=1e-4", "run.t_end=0.01",
+                                                "run.save_every=0.01"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        Simulation(scene, progress=False)
 
 
 # --------------------------------------------------------------------------- tiny grids
