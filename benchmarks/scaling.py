@@ -204,6 +204,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    load0 = list(os.getloadavg())
     n_steps = N_STEPS_TINY if tiny else N_STEPS
     repeats = REPEATS_TINY if tiny else REPEATS
     rows = [measure_in_subprocess(g, n_steps, repeats) for g in grids(tiny)]
@@ -219,6 +220,8 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
                            np.polyfit(n, [r["peak_rss_bytes"] for r in rows], 1)[0]),
                        "cells_range": max(n) / min(n)}}
     results["total_s"] = time.perf_counter() - t0
+    # the machine is shared: say how loaded it was
+    results["load_avg_start"], results["load_avg_end"] = load0, list(os.getloadavg())
     print_table(results)
     json_path = out_dir / "scaling.json"
     json_path.write_text(json.dumps(_json_safe(results), indent=2), encoding="utf-8")

@@ -401,6 +401,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    load0 = list(os.getloadavg())
     grids = GRIDS_TINY if tiny else GRIDS
     repeats = REPEATS_TINY if tiny else REPEATS
     batch_s = BATCH_S_TINY if tiny else BATCH_S
@@ -445,6 +446,8 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
                    for r in big),
     }
     results["total_s"] = time.perf_counter() - t0
+    # the machine is shared: say how loaded it was
+    results["load_avg_start"], results["load_avg_end"] = load0, list(os.getloadavg())
     print_table(results)
     json_path = out_dir / "throughput.json"
     json_path.write_text(json.dumps(_json_safe(results), indent=2), encoding="utf-8")
