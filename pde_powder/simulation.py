@@ -140,11 +140,13 @@ class Simulation:
                 f"(stability limits: {lim}); set run.dt (s) or use more cells") from None
 
     def _warn_if_above_limit(self) -> None:
-        """Warn when a fixed run.dt exceeds the stepper's stability limit: the guard stops
-        a blow-up, but a run of only a few such steps can end with a finite, valid-looking
-        and wrong state (e.g. run.dt = run.t_end)."""
+        """Warn when a fixed run.dt exceeds an explicit stepper's stability limit: the guard
+        stops a blow-up, but a run of only a few such steps can end with a finite,
+        valid-looking and wrong state (e.g. run.dt = run.t_end). Not for the semi-implicit
+        stepper, which is meant to step beyond these limits (and does so accurately in the
+        verification tests)."""
         run = self.scene.run
-        if run.dt is None or run.adaptive:
+        if run.dt is None or run.adaptive or not math.isfinite(self.stepper.real_stability):
             return
         try:
             dt_stable = choose_dt(self.limits, self.stepper, 1.0)

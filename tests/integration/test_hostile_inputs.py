@@ -159,10 +159,15 @@ def test_tiny_step_over_a_long_run_is_refused_not_hung():
 def test_huge_step(stepper, tmp_path):
     scene = load_scene("glycerin-box", SMALL + [
         "run.dt=0.5", "run.t_end=0.5", "run.save_every=0.5", f'run.stepper="{stepper}"'])
-    # 0.5 s is hundreds of times the acoustic limit (about 1e-3 s here): say so up front,
-    # because one such step can end in a finite, valid-looking state
-    with pytest.warns(RuntimeWarning, match="run.dt = 0.5 s is .* times the stability limit"):
-        sim = Simulation(scene, tmp_path / "run.h5", progress=False)
+    if stepper == "semi-implicit":  # made to step beyond the explicit limits: no warning
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            sim = Simulation(scene, tmp_path / "run.h5", progress=False)
+    else:
+        # 0.5 s is 100-550 times the explicit limit (about 1e-3 s here): say so up front,
+        # because one such step can end in a finite, valid-looking state
+        with pytest.warns(RuntimeWarning, match="run.dt = 0.5 s is .* times the stability limit"):
+            sim = Simulation(scene, tmp_path / "run.h5", progress=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         kind, result = run_or_stop(scene, tmp_path / "run.h5")
