@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,10 @@ from .stepping import choose_dt, make_solver, resolve_stepper
 
 PARALLEL_MIN_CELLS = 20_000
 """int: grids with fewer cells run the kernel on one thread"""
+
+MAX_STEPS = 1e9
+"""float: a fixed run.dt that needs more steps than this to reach run.t_end is refused
+(at a microsecond per step that is a quarter of an hour; such a run looks hung)"""
 
 
 @dataclass
@@ -87,6 +92,7 @@ class Simulation:
         self.progress = scene.diagnostics.progress if progress is None else progress
         self.limits = self.initial_limits()
         self.dt = self._choose_dt()
+        self._warn_if_above_limit()
         # a parallel region costs more than it saves on small grids (and threads
         # spinning on a shared machine slow everyone down)
         n_cells = int(np.prod(self.grid.shape))
@@ -123,11 +129,24 @@ class Simulation:
         """Fixed step, or the first step of an adaptive run (s)."""
         run = self.scene.run
         if run.dt is not None:
+            steps = run.t_end / run.dt
+            if not run.adaptive and steps > MAX_STEPS:
+                raise SceneError(
+                    f"run.dt = {run.dt!r} s needs {steps:.3g} steps to reach run.t_end = "
+                    f"{run.t_end!r} s (more than {MAX_STEPS:.0e}): increase run.dt or "
+                    "reduce run.t_end")
             return float(run.dt)
         limits = dict(self.limits)
         if self.implicit_pressure and not run.adaptive:
             limits["acoustic"] = math.inf
-        dt = choose_dt(limits, self.stepper, run.cfl, sync_interval=run.save_every)
+        try:
+            dt = choose_dt(limits, self.stepper, run.cfl, sync_interval=run.save_every)
+        except ValueError:
+            # e.g. grid.cells = [1, 1, 1] at rest: no axis with two cells, nothing limits dt
+            lim = ", ".join(f"{k} {v:.3g} s" for k, v in self.limits.items())
+            raise SceneError(
+                f"no finite automatic time step for grid.cells = {list(self.grid.shape)} "
+                f"(stability limits: {lim}); set run.dt (s) or use more cells") from None
         return min(dt, run.dt_max) if run.dt_max is not None else dt
 
     def breakpoints(self) -> tuple[tuple[float, float], ...]:
@@ -138,6 +157,27 @@ class Simulation:
             if wall.moving and wall.waveform == "square":
                 points.add((float(wall.phase or 0.0), float(wall.period) / 2.0))
         return tuple(sorted(points))
+
+    def _warn_if_above_limit(self) -> None:
+        """Warn when a fixed run.dt exceeds an explicit stepper's stability limit: the guard
+        stops a blow-up, but a run of only a few such steps can end with a finite,
+        valid-looking and wrong state (e.g. run.dt = run.t_end). Not for the semi-implicit
+        stepper, which is meant to step beyond these limits (and does so accurately in the
+        verification tests)."""
+        run = self.scene.run
+        if run.dt is None or run.adaptive or not math.isfinite(self.stepper.real_stability):
+            return
+        try:
+            dt_stable = choose_dt(self.limits, self.stepper, 1.0)
+        except ValueError:  # no finite limit: nothing to compare with
+            return
+        if self.dt > dt_stable:
+            lim = ", ".join(f"{k} {v:.3g} s" for k, v in self.limits.items())
+            warnings.warn(
+                f"run.dt = {self.dt!r} s is {self.dt / dt_stable:.3g} times the stability limit "
+                f"{dt_stable:.3g} s of run.stepper = {self.stepper.name!r} (limits: {lim}); "
+                "expect a blow-up, or an inaccurate state if the run has few steps",
+                RuntimeWarning, stacklevel=3)
 
     def tracker_interval(self) -> float:
         """Interval (s) of diagnostics: divides run.save_every so that the guard runs
