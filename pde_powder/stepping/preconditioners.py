@@ -118,14 +118,38 @@ class Preconditioner:
         return LinearOperator((n, n), matvec=self.apply, dtype=float)
 
 
+def compact_diagonal(eps: np.ndarray, dx, faces, scale: float, bc_kind) -> np.ndarray:
+    """Diagonal (3, nx, ny, nz) of :func:`compact_matrices`, without assembling them."""
+    diag = np.empty((3,) + eps.shape)
+    for c in range(3):
+        acc = np.zeros(eps.shape)
+        for a in range(3):
+            w = _face_weight(faces, a, c) * (scale / dx[a] ** 2)
+            m = eps.shape[a]
+            lo = np.take(w, range(0, m), axis=a).copy()
+            hi = np.take(w, range(1, m + 1), axis=a).copy()
+            if bc_kind[2 * a] == BC_PERIODIC:
+                if m == 1:
+                    continue  # the cell's only face couples it to itself
+                # faces 0 and m are one periodic face (equal in the kernel): use face 0
+                np.moveaxis(hi, a, 0)[m - 1] = np.moveaxis(lo, a, 0)[0]
+            else:
+                for side, arr, end in ((2 * a, lo, 0), (2 * a + 1, hi, m - 1)):
+                    view = np.moveaxis(arr, a, 0)
+                    mirrored = bc_kind[side] == BC_FREE_SURFACE and c != a
+                    view[end] *= 0.0 if mirrored else 2.0
+            acc += lo + hi
+        diag[c] = eps + acc
+    return diag
+
+
 class JacobiPreconditioner(Preconditioner):
     """Inverse of the compact operator's diagonal (cheap; iterations grow with the grid)."""
 
     name = "jacobi"
 
     def update(self, eps, faces, scale) -> None:
-        mats = compact_matrices(eps, self.dx, faces, scale, self.bc_kind)
-        self.inv_diag = np.concatenate([1.0 / m.diagonal() for m in mats])
+        self.inv_diag = 1.0 / compact_diagonal(eps, self.dx, faces, scale, self.bc_kind).ravel()
         self.setups += 1
 
     def apply(self, r):

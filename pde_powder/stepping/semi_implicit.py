@@ -127,7 +127,10 @@ class SemiImplicitSolver(SolverBase):
         stats = {"steps": 0, "picard_last": 0, "picard_max": 0, "picard_total": 0,
                  "gmres_total": 0, "picard_change": 0.0}
         self.info["semi_implicit"] = stats
-        picard_tol, picard_max, rtol = self.picard_tol, self.picard_max, self.linear_rtol
+        picard_tol, picard_max = self.picard_tol, self.picard_max
+        # inexact Picard: a linear solve need not be more accurate than a tenth of the
+        # Picard tolerance (the Newtonian case solves once, to linear_rtol)
+        rtol = self.linear_rtol if newtonian else max(self.linear_rtol, 0.1 * picard_tol)
         max_halvings = self.max_halvings
         anderson = self.anderson
         implicit_pressure = self.implicit_pressure
@@ -152,7 +155,10 @@ class SemiImplicitSolver(SolverBase):
             scale = dt / mat[K.MAT_RHO_S]
             eps0, v0 = state_data[0], state_data[1:]
             a_exp = K.evolution_rate(state_data, t, dx, g, mat_exp, kind, par)[1:]
-            t1 = t + dt
+            # walls at the middle of the step: a square wave is constant over a step that
+            # ends on a switch (steps land on switches), while the end point would see the
+            # switch's mean value; for smooth waveforms the choice is within O(dt)
+            t1 = t + 0.5 * dt
             rhs0 = eps0 * (v0 + dt * a_exp)
             x = v0.copy()  # iterate whose viscosities are used
             trial = np.empty_like(state_data)

@@ -132,7 +132,8 @@ def test_unknown_key_nested():
     d["run"]["t_ned"] = 1.0
     msg = error_of(d)
     assert msg == ("unknown scene key 'run.t_ned'; allowed keys in [run]: adaptive, backend, "
-                   "cfl, dt, linear_rtol, picard_max, picard_tol, save_every, stepper, t_end, tolerance")
+                   "cfl, dt, dt_max, dt_min, linear_rtol, picard_max, picard_tol, preconditioner, "
+                   "pressure, save_every, stepper, t_end, tolerance")
     d = powder()
     d["walls"]["y_lo"]["sped"] = 1.0
     msg = error_of(d)

@@ -65,3 +65,71 @@ def test_anderson_update_solves_a_linear_fixed_point_exactly():
     for _ in range(5):
         y = A @ y + c
     assert np.abs(y - exact).max() > 1e-2  # plain Picard is far from it
+
+
+@pytest.mark.parametrize("kind", [K.KIND_NEWTONIAN, K.KIND_POWDER])
+@pytest.mark.parametrize("bcs", BC_CASES)
+def test_pressure_stiffness_matches_numpy_twin(kind, bcs):
+    """The implicit-pressure bulk viscosity dt eps_f P'_f (Pa s) added to kap on every face."""
+    rng = np.random.default_rng(8)
+    state = _random_state(rng)
+    bc_kind, bc_par = _boundaries(bcs)
+    mat = _material(kind)
+    faces = V.face_arrays(state.shape[1:])
+    for f in faces:
+        f[...] = 0.0
+    V.add_pressure_stiffness(state[0], 2e-3, mat, bc_kind, bc_par, *faces)
+    ref = V.pressure_stiffness_np(state[0], 2e-3, mat, bc_kind)
+    for f, r in zip(faces, ref):
+        assert np.all(f[0] == 0.0)
+        np.testing.assert_allclose(f[1], r, rtol=1e-13)
+    assert max(float(r.max()) for r in ref) > 0
+
+
+def test_compact_preconditioner_matrix_is_the_operator_on_one_component_shear():
+    """For v = (v_x(y, z), 0, 0) with a constant viscosity every cross term vanishes, so the
+    compact matrix of the x component applied to v_x equals eps v - s f(v) of the full
+    matrix-free operator (walls at rest), boundary rows included."""
+    from pde_powder.stepping.preconditioners import compact_matrices
+
+    rng = np.random.default_rng(9)
+    shape = (4, 6, 5)
+    dx = np.array([0.004, 0.003, 0.005])
+    bc_kind, bc_par = _boundaries(BC_CASES[0])
+    par_h = V.homogeneous_bc_par(bc_par)
+    faces = V.face_arrays(shape)
+    for f in faces:
+        f[0] = 1.3  # mu
+        f[1] = 0.0  # kap
+    eps = 0.5 + 0.1 * rng.random(shape)
+    v = np.zeros((3,) + shape)
+    v[0] = np.broadcast_to(rng.standard_normal(shape[1:]), shape)
+    scale = 1e-3
+    full = eps * v - scale * V.viscous_force(v, 0.0, dx, bc_kind, par_h, *faces)
+    mats = compact_matrices(eps, dx, faces, scale, bc_kind)
+    np.testing.assert_allclose((mats[0] @ v[0].ravel()).reshape(shape), full[0], rtol=1e-12,
+                               atol=1e-12 * np.abs(full[0]).max())
+
+
+def test_preconditioner_names_match_the_scene_schema():
+    from pde_powder.scene.schema import PRECONDITIONER_NAMES
+    from pde_powder.stepping.preconditioners import PRECONDITIONERS
+
+    assert set(PRECONDITIONER_NAMES) == set(PRECONDITIONERS)
+
+
+@pytest.mark.parametrize("bcs", BC_CASES)
+def test_compact_diagonal_is_the_diagonal_of_the_compact_matrices(bcs):
+    from pde_powder.stepping.preconditioners import compact_diagonal, compact_matrices
+
+    rng = np.random.default_rng(10)
+    shape = (4, 1, 5) if bcs[2] == K.BC_PERIODIC else (4, 6, 5)
+    dx = np.array([0.004, 0.003, 0.005])
+    bc_kind, _ = _boundaries(bcs)
+    faces = V.face_arrays(shape)
+    for f in faces:
+        f[...] = rng.random(f.shape)
+    eps = 0.5 + 0.1 * rng.random(shape)
+    diag = compact_diagonal(eps, dx, faces, 1e-3, bc_kind)
+    for c, m in enumerate(compact_matrices(eps, dx, faces, 1e-3, bc_kind)):
+        np.testing.assert_allclose(diag[c].ravel(), m.diagonal(), rtol=1e-13)

@@ -98,3 +98,64 @@ def test_uncapped_powder_shear_transmits_p_sin_phi_at_1000x_the_explicit_step():
         np.testing.assert_allclose(abs(wf[side][0]) / (W * H), P * math.sin(math.radians(m.phi_deg)),
                                    rtol=1e-3)
     assert abs(res.trackers["mass_drift"].values[-1]) < 1e-12
+
+
+def test_implicit_pressure_settles_the_uncapped_column_at_ten_times_the_acoustic_step():
+    """Started uniform at eps = 0.55 without the viscosity cap, the column compacts to the
+    lidded hydrostatic profile of spec 5.1 (the same reference as the explicit test in
+    test_powder.py) with steps 10x the acoustic limit and ~1e5x the viscous one, which the
+    linearised implicit pressure allows; mass to round-off, floor carries the weight."""
+    from scipy import optimize
+
+    from pde_powder.physics.reference import hydrostatic_powder_closed_form
+
+    scene = load_scene("paper-box", COLUMN + [
+        "grid.cells=[1,1,10]", "material={kind=\"powder\"}", "initial.kind=\"uniform\"",
+        "initial.eps=0.55", "run.t_end=0.8", "run.save_every=0.2", SEMI, "run.dt=0.01",
+        TRACKERS])
+    sim = Simulation(scene, progress=False)
+    assert sim.dt > 10 * sim.limits["acoustic"] and sim.dt > 1e4 * sim.limits["viscous"]
+    res = sim.run()
+    assert abs(res.trackers["mass_drift"].values[-1]) < 1e-12
+    m = scene.material
+    H = scene.box.size[2]
+    z = sim.grid.axes_coords[2]
+
+    def profile(d0):
+        return hydrostatic_powder_closed_form(H - z + d0, m.Fr, m.eps_min, m.eps_max, m.rho_s,
+                                              9.81)[0]
+
+    d0 = optimize.brentq(lambda d: profile(d).mean() - 0.55, 0.0, 0.05)
+    eps_ref = profile(d0)
+    err0 = np.abs(sim.state0.data[0, 0, 0, :] - eps_ref).max()
+    err = np.abs(res.state.data[0, 0, 0, :] - eps_ref).max()
+    assert err < 0.15 * err0 and err < 2e-3, (err, err0)
+    wf = res.trackers["wall_force"].values[-1]
+    weight = 9.81 * sim.pde.mass(res.state)
+    assert abs((-wf["z_lo"][2] - wf["z_hi"][2]) / weight - 1) < 1e-2
+
+
+def test_implicit_pressure_is_stable_where_explicit_pressure_is_not():
+    """Glycerin in the device (weakly compressible, c = 2.6 m/s) at 4x the acoustic limit:
+    the explicit-pressure step (forward-backward, stable up to the acoustic limit) blows up
+    or stops, the implicit one stays bounded by the wall speed and conserves mass."""
+    from pde.solvers.base import ConvergenceError
+
+    from pde_powder.diagnostics import SimulationUnstable
+
+    base = ["grid.cells=[3,12,5]", SEMI, "run.t_end=0.22", "run.save_every=0.055"]
+    probe = Simulation(load_scene("glycerin-box", base), progress=False)
+    dt = 4 * probe.limits["acoustic"]
+    dt = 0.055 / math.ceil(0.055 / dt)  # whole steps per save interval
+    assert dt > 3 * probe.limits["acoustic"]
+    res = Simulation(load_scene("glycerin-box", base + [f"run.dt={dt!r}"]), progress=False).run()
+    assert float(np.abs(res.state.data[1:]).max()) < 1.01 * V0
+    assert abs(res.trackers["mass_drift"].values[-1]) < 1e-12
+    explicit = Simulation(load_scene("glycerin-box", base + [f"run.dt={dt!r}",
+                                                             "run.pressure=\"explicit\""]),
+                          progress=False)
+    try:
+        out = explicit.run()
+    except (SimulationUnstable, ConvergenceError):
+        return
+    assert float(np.abs(out.state.data[1:]).max()) > 2 * V0 or not np.all(np.isfinite(out.state.data))
