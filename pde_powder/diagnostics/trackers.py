@@ -126,7 +126,8 @@ class SolverStatsTracker(DiagnosticTracker):
 
     def measure(self, field, t):
         stats = self._info.get("solver", {}).get("semi_implicit")
-        return dict(stats) if stats else {}
+        # the per-attempt history stays in the solver's info (it grows with the run)
+        return {k: v for k, v in stats.items() if k != "history"} if stats else {}
 
 
 class WallForceTracker(DiagnosticTracker):

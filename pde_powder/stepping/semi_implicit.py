@@ -138,6 +138,9 @@ class SemiImplicitSolver(SolverBase):
         rebuild_iters = self.rebuild_iters
         stats["retries"] = 0
         stats["precond_setups"] = 0
+        stats["picard_failed"] = 0
+        # (t, h, Picard iterations (negative: failed), GMRES iterations) of every attempt
+        stats["history"] = []
 
         def advance(state_data, t, h, depth):
             backup = state_data.copy()
@@ -165,6 +168,7 @@ class SemiImplicitSolver(SolverBase):
             trial[0] = eps0
             change = np.inf
             last_count = 0
+            gmres_start = stats["gmres_total"]
             xs: list[np.ndarray] = []
             fs: list[np.ndarray] = []
             for it in range(1, picard_max + 1):
@@ -203,6 +207,8 @@ class SemiImplicitSolver(SolverBase):
                     break
                 x = _anderson_update(x, g_x, resid, xs, fs, anderson)
             else:
+                stats["picard_failed"] += picard_max
+                stats["history"].append((t, dt, -picard_max, stats["gmres_total"] - gmres_start))
                 raise ConvergenceError(
                     f"semi-implicit: Picard iterations did not converge at t = {t:.6g} s "
                     f"(relative change {change:.3g} after {picard_max}); reduce run.dt")
@@ -215,6 +221,7 @@ class SemiImplicitSolver(SolverBase):
             stats["picard_total"] += it
             stats["picard_change"] = change
             stats["precond_setups"] = precond.setups
+            stats["history"].append((t, dt, it, stats["gmres_total"] - gmres_start))
 
         return advance
 
