@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-BENCHMARKS = ("stepper_comparison", "throughput", "scaling")
+BENCHMARKS = ("semi_implicit", "stepper_comparison", "throughput", "scaling")
 
 
 def main(argv=None) -> int:

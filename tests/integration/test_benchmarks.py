@@ -40,3 +40,21 @@ def test_stepper_comparison_tiny(tmp_path):
     # the returned dict is what was written
     assert results["cases"]["paper-box"]["steppers"]["euler"]["dt_auto"] == pytest.approx(
         data["cases"]["paper-box"]["steppers"]["euler"]["dt_auto"])
+
+
+def test_semi_implicit_benchmark_tiny(tmp_path):
+    """Files written, every explicit stepper timed, the semi-implicit step sweep covers steps
+    above the explicit limit, finite ratios (no timing assertions)."""
+    from benchmarks import semi_implicit
+
+    res = semi_implicit.run(tiny=True, out_dir=tmp_path)
+    assert (tmp_path / "semi_implicit.json").is_file()
+    assert (tmp_path / "semi_implicit.png").read_bytes()[:4] == b"\x89PNG"
+    data = json.loads((tmp_path / "semi_implicit.json").read_text())
+    for case in semi_implicit.CASES:
+        r = data["cases"][case]
+        assert set(r["explicit"]) == set(semi_implicit.EXPLICIT)
+        assert r["largest_stable_ratio"] > 1  # beyond the explicit limit
+        assert math.isfinite(r["wall_ratio_semi_over_explicit_at_equal_error"])
+    u = res["cases"]["paper-box uncapped"]
+    assert u["semi_stable"] and u["semi_mean_dt_over_explicit_limit"] > 100
