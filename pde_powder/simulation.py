@@ -19,6 +19,7 @@ from typing import Any
 import numba
 import numpy as np
 from pde import FieldCollection
+from pde.solvers.base import ConvergenceError
 from pde.solvers import Controller
 from pde.trackers import ProgressTracker
 
@@ -222,20 +223,25 @@ class Simulation:
         threads_before = numba.get_num_threads()
         numba.set_num_threads(self.threads)
         t0 = time.perf_counter()
+        solver_failure = None
+        final = None
         try:
             final = controller.run(state, dt=self.dt)
+        except ConvergenceError as exc:
+            # the semi-implicit stepper gave up (Picard/GMRES/step control): an unstable run
+            solver_failure = f"the stepper failed to converge: {exc}"
         finally:
             wall = time.perf_counter() - t0
             numba.set_num_threads(threads_before)
+            failure = (guard.failure if guard is not None else None) or solver_failure
             if storage is not None:
-                failure = guard.failure if guard is not None else None
                 self._finish_output(storage, controller, failure, wall)
         result = RunResult(state=final if final is not None else state, trackers=trackers,
                            dt=self.dt, limits=self.limits, wall_time=wall,
                            info=controller.diagnostics, output=self.output)
-        if guard is not None and guard.failure:
+        if failure:
             where = f"; output so far kept in {self.output}" if self.output else ""
-            raise SimulationUnstable(guard.failure + where)
+            raise SimulationUnstable(failure + where)
         return result
 
     def _finish_output(self, storage, controller, failure, wall) -> None:

@@ -46,17 +46,18 @@ _SCENES: dict[str, dict] = {
             "y = L slide along x in antiphase (+v0 / -v0) with a square wave, v0 = 13 cm/s, "
             "T = 1.76 s; x = 0, x = W and the floor z = 0 are no-slip, the top z = H is a flat, "
             "shear-free free surface. Starts at rest from the hydrostatic eps profile and runs "
-            "one period. The viscosity is capped at mu_cap = 100 Pa s because explicit steppers "
-            "need the cap: uncapped, the explicit viscous step limit is about 2e-7 s where the "
-            "powder flows and far less in the dead zones."
+            "two periods with the paper's uncapped viscosity, stepped by the semi-implicit "
+            "stepper (implicit viscous stress and pressure, adaptive step: the explicit "
+            "viscous step limit is about 2e-8 s on this grid, its steps are 1e-4 to 1e-2 s)."
         ),
         "gravity": [0.0, 0.0, -9.81],
         "box": {"size": [W, L, H]},
         "grid": {"cells": [5, 40, 9]},
-        "material": {"kind": "powder", "mu_cap": 100.0},
+        "material": {"kind": "powder"},
         "walls": _device_walls(),
         "initial": {"kind": "hydrostatic"},
-        "run": {"t_end": T, "save_every": T / 16, "stepper": "runge-kutta", "cfl": 0.5},
+        "run": {"t_end": 2 * T, "save_every": T / 16, "stepper": "semi-implicit",
+                "adaptive": True, "tolerance": 1e-2, "cfl": 0.5},
         "diagnostics": {"trackers": list(_DEVICE_TRACKERS)},
     },
     "glycerin-box": {

@@ -84,6 +84,7 @@ def test_py_pde_numba_backend_uses_our_compiled_rate():
 @pytest.mark.parametrize("name", sorted(STEPPERS))
 def test_every_stepper_runs_the_powder_box(name):
     over = ["grid.cells=[3,8,4]", "run.t_end=0.004", "run.save_every=0.002",
+            "material={kind=\"powder\",mu_cap=100.0}", "run.adaptive=false",
             f"run.stepper=\"{name}\""]
     sim = Simulation(load_scene("paper-box", over), progress=False)
     res = sim.run()

@@ -85,15 +85,17 @@ def test_paper_box_contents():
     s = builtin_scene("paper-box")
     assert s.box.size == (0.0279, 0.2236, 0.0508)
     assert s.grid.cells == (5, 40, 9)
-    assert isinstance(s.material, PowderMaterial) and s.material.mu_cap == 100.0
-    assert "mu_cap" in s.description or "cap" in s.description
+    # the paper's uncapped viscosity, stepped semi-implicitly (spec section 2, issue 4)
+    assert isinstance(s.material, PowderMaterial) and s.material.mu_cap is None
+    assert s.run.stepper == "semi-implicit" and s.run.adaptive and s.run.pressure == "implicit"
+    assert "uncapped" in s.description
     assert [s.walls[k].kind for k in WALL_SIDES] == [
         "no_slip", "no_slip", "moving", "moving", "no_slip", "free_surface"]
     assert s.walls.y_lo.speed == V0 and s.walls.y_hi.speed == -V0
     assert s.walls.y_lo.period == T and s.walls.y_lo.waveform == "square"
     assert s.gravity == (0.0, 0.0, -9.81)
     assert s.initial.kind == "hydrostatic" and s.initial.eps == pytest.approx(0.55)
-    assert s.run.t_end == T and s.run.save_every == T / 16 and s.run.dt is None
+    assert s.run.t_end == 2 * T and s.run.save_every == T / 16 and s.run.dt is None
     assert s.diagnostics.trackers == ("mass_drift", "max_speed", "stable_dt", "instability_guard")
     assert s.material.gdot_min == pytest.approx(2.559e-3, rel=1e-3)
 

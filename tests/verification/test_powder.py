@@ -15,13 +15,17 @@ from pde_powder.physics.rheology import pressure_np
 from pde_powder.scene import load_scene
 from pde_powder.simulation import Simulation
 
-COLUMN = ["box.size=[0.01,0.01,0.0508]", "walls.x_lo={kind=\"periodic\"}",
+# these checks of the explicit path keep the capped material and RK4 the paper box had
+# before its default became the uncapped semi-implicit run
+EXPLICIT = ['material={kind="powder",mu_cap=100.0}', 'run.stepper="runge-kutta"',
+            "run.adaptive=false"]
+COLUMN = [*EXPLICIT, "box.size=[0.01,0.01,0.0508]", "walls.x_lo={kind=\"periodic\"}",
           "walls.x_hi={kind=\"periodic\"}", "walls.y_lo={kind=\"periodic\"}",
           "walls.y_hi={kind=\"periodic\"}"]
 
 
 def _shear_box(nx, ny, nz):
-    scene = load_scene("paper-box", [f"grid.cells=[{nx},{ny},{nz}]",
+    scene = load_scene("paper-box", [*EXPLICIT, f"grid.cells=[{nx},{ny},{nz}]",
                                      "material={kind=\"powder\",gdot_min=1e-9}"])
     grid = make_grid(scene)
     return scene, grid, PowderFlowPDE.from_scene(scene)

@@ -14,7 +14,8 @@ from pde_powder.simulation import Simulation
 T = 1.76
 V0 = 0.13
 SEMI = 'run.stepper="semi-implicit"'
-COLUMN = ["box.size=[0.01,0.01,0.0508]", "walls.x_lo={kind=\"periodic\"}",
+FIXED = "run.adaptive=false"
+COLUMN = [FIXED, "box.size=[0.01,0.01,0.0508]", "walls.x_lo={kind=\"periodic\"}",
           "walls.x_hi={kind=\"periodic\"}", "walls.y_lo={kind=\"periodic\"}",
           "walls.y_hi={kind=\"periodic\"}"]
 TRACKERS = 'diagnostics.trackers=["mass_drift","max_speed","wall_force","instability_guard"]'
