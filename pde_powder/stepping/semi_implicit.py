@@ -76,7 +76,7 @@ class SemiImplicitSolver(SolverBase):
     name = "semi-implicit"
 
     def __init__(self, pde, *, backend: str = "numpy", picard_tol: float = 1e-3,
-                 picard_max: int = 30, linear_rtol: float = 1e-8, max_halvings: int = 8,
+                 picard_max: int = 30, linear_rtol: float = 1e-8, max_halvings: int = 4,
                  anderson: int = 4, implicit_pressure: bool = True,
                  preconditioner: str = "amg", rebuild_iters: int = 25,
                  adaptive: bool = False, tolerance: float = 1e-3, cfl: float = 0.5,
@@ -139,13 +139,18 @@ class SemiImplicitSolver(SolverBase):
         stats["retries"] = 0
         stats["precond_setups"] = 0
         stats["picard_failed"] = 0
+        stats["picard_unconverged"] = 0  # steps accepted at the last halving above picard_tol
+        stats["picard_worst_change"] = 0.0
         # (t, h, Picard iterations (negative: failed), GMRES iterations) of every attempt
         stats["history"] = []
 
         def advance(state_data, t, h, depth):
             backup = state_data.copy()
             try:
-                sub_step(state_data, t, h)
+                # at the last halving a Picard iteration that still misses picard_tol is
+                # accepted (as PIMPLE's fixed outer iterations are) if it is not diverging;
+                # the count is reported
+                sub_step(state_data, t, h, depth >= max_halvings)
             except ConvergenceError:
                 if depth >= max_halvings:
                     raise
@@ -154,7 +159,7 @@ class SemiImplicitSolver(SolverBase):
                 advance(state_data, t, h / 2, depth + 1)
                 advance(state_data, t + h / 2, h / 2, depth + 1)
 
-        def sub_step(state_data: np.ndarray, t: float, dt: float) -> None:
+        def sub_step(state_data: np.ndarray, t: float, dt: float, last_resort: bool) -> None:
             scale = dt / mat[K.MAT_RHO_S]
             eps0, v0 = state_data[0], state_data[1:]
             a_exp = K.evolution_rate(state_data, t, dx, g, mat_exp, kind, par)[1:]
@@ -169,6 +174,7 @@ class SemiImplicitSolver(SolverBase):
             change = np.inf
             last_count = 0
             gmres_start = stats["gmres_total"]
+            best = [np.inf, None]  # smallest Picard change seen and its iterate
             xs: list[np.ndarray] = []
             fs: list[np.ndarray] = []
             for it in range(1, picard_max + 1):
@@ -205,13 +211,28 @@ class SemiImplicitSolver(SolverBase):
                 if newtonian or change < picard_tol:
                     v = g_x
                     break
+                if change < best[0]:
+                    best[0], best[1] = change, g_x
                 x = _anderson_update(x, g_x, resid, xs, fs, anderson)
             else:
                 stats["picard_failed"] += picard_max
                 stats["history"].append((t, dt, -picard_max, stats["gmres_total"] - gmres_start))
+                if last_resort and best[0] < 1.0:
+                    stats["picard_unconverged"] += 1
+                    stats["picard_worst_change"] = max(stats["picard_worst_change"], best[0])
+                    v, change = best[1], best[0]
+                    finish(state_data, eps0, v, t, dt, picard_max, change, gmres_start)
+                    return
                 raise ConvergenceError(
                     f"semi-implicit: Picard iterations did not converge at t = {t:.6g} s "
                     f"(relative change {change:.3g} after {picard_max}); reduce run.dt")
+            finish(state_data, eps0, v, t, dt, it, change, gmres_start)
+
+        def finish(state_data, eps0, v, t, dt, it, change, gmres_start):
+            """Continuity with the new velocity, and the step's statistics."""
+            t1 = t + 0.5 * dt
+            trial = np.empty_like(state_data)
+            trial[0] = eps0
             trial[1:] = v
             r_mass = K.evolution_rate(trial, t1, dx, g, mat_exp, kind, par)[0]
             state_data[0] = eps0 + dt * r_mass
@@ -221,7 +242,8 @@ class SemiImplicitSolver(SolverBase):
             stats["picard_total"] += it
             stats["picard_change"] = change
             stats["precond_setups"] = precond.setups
-            stats["history"].append((t, dt, it, stats["gmres_total"] - gmres_start))
+            if it > 0 and change < picard_tol or newtonian:
+                stats["history"].append((t, dt, it, stats["gmres_total"] - gmres_start))
 
         return advance
 
