@@ -307,7 +307,9 @@ class SemiImplicitSolver(SolverBase):
                 state_data, self.info["post_step_data"] = post_step_hook(
                     state_data, t, self.info["post_step_data"])
                 self.info["steps"] += 1
-            self.info["dt"] = ctl["dt"]
+            # py-pde derives its tracker tolerance (half of info["dt"]) from this value, so it
+            # keeps the first step; our steps land exactly on the tracker times anyway
+            stats["dt_next"] = ctl["dt"]
             return t
 
         return adaptive_stepper

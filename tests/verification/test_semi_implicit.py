@@ -186,3 +186,31 @@ def test_implicit_pressure_is_stable_where_explicit_pressure_is_not():
     except (SimulationUnstable, ConvergenceError):
         return
     assert float(np.abs(out.state.data[1:]).max()) > 2 * V0 or not np.all(np.isfinite(out.state.data))
+
+
+def test_adaptive_steps_land_on_the_stored_times_and_tighter_tolerance_is_more_accurate():
+    """plates with the adaptive semi-implicit stepper: states are stored exactly at the
+    multiples of save_every (the steps land on tracker times and wall switches), the error
+    against the exact solution (stored times except the switch instants, minus nothing)
+    falls when run.tolerance falls, and the steps vary (small after switches)."""
+    h_box = None
+    errors, spans = [], []
+    for tol in (1e-2, 1e-3):
+        scene = load_scene("plates", ["grid.cells=[1,112,1]", SEMI, "run.adaptive=true",
+                                      f"run.tolerance={tol!r}", f"run.t_end={T!r}"])
+        sim = Simulation(scene, progress=False)
+        storage = pde.MemoryStorage()
+        res = sim.run([storage.tracker(scene.run.save_every)])
+        times = np.array(storage.times)
+        np.testing.assert_allclose(times, scene.run.save_every * np.arange(len(times)),
+                                   rtol=0, atol=1e-12)
+        h_box = scene.box.size[1]
+        nu = scene.material.mu / scene.material.rho_s
+        y = sim.grid.axes_coords[1]
+        err = max(float(np.abs(f.data[1, 0, :, 0] - plates_device(y, t, h_box, V0, nu, T)).max())
+                  for t, f in storage.items() if abs(t / (T / 2) - round(t / (T / 2))) > 1e-6)
+        errors.append(err / V0)
+        st = res.info["solver"]["semi_implicit"]
+        spans.append(st["dt_max_used"] / st["dt_min_used"])
+    assert errors[1] < 0.7 * errors[0], errors
+    assert min(spans) > 3, spans
