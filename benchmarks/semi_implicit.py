@@ -15,8 +15,8 @@ Cases, side by side in one run:
   cheapest run with error <= that; if none, the first-order extrapolation from the most
   accurate run, marked as such).
 * ``paper-box`` uncapped [5,40,9], one period: no explicit run is possible (viscous limit
-  ~2e-8 s); the semi-implicit adaptive run (tolerance 1e-2) is timed, and the explicit time
-  is projected as (steps needed at runge-kutta's limit) x (measured cost of an RK4 step on
+  ~2e-8 s); the semi-implicit adaptive run (tolerance 1e-2, the scene default) is timed and
+  compared with the same run at tolerance 1e-3, and the explicit time is projected as (steps needed at runge-kutta's limit) x (measured cost of an RK4 step on
   the same grid).
 
 Wall times are medians of repeats after an untimed warm-up (numba compile time is reported
@@ -167,6 +167,14 @@ def bench_uncapped(tiny):
     sim = Simulation(load_scene("paper-box", ov), progress=False)
     r = _run_sim(sim)
     info = r.get("info") or {}
+    # accuracy of the default tolerance: against the same run at a tenth of it
+    ref = _run_sim(Simulation(load_scene("paper-box", ov[:-2] + [
+        "run.tolerance=1e-3", "diagnostics.progress=false"]), progress=False))
+    if r["stable"] and ref["stable"]:
+        dv = float(np.abs(r["v"] - ref["v"]).max())
+        vmax_ref = float(np.abs(ref["v"]).max())
+    else:
+        dv = vmax_ref = math.nan
     rk_spec = STEPPERS["runge-kutta"]
     dt_rk = choose_dt(sim.limits, rk_spec, 0.5)
     n_probe = 10
@@ -187,7 +195,11 @@ def bench_uncapped(tiny):
             "rk4_cost_per_step_s": per_step, "rk4_steps_needed": steps_needed,
             "rk4_projected_wall_s": per_step * steps_needed,
             "speedup_projected": per_step * steps_needed / r["wall_s"] if r["stable"] else math.nan,
-            "picard_total": info.get("picard_total"), "gmres_total": info.get("gmres_total")}
+            "picard_total": info.get("picard_total"), "gmres_total": info.get("gmres_total"),
+            "picard_unconverged": info.get("picard_unconverged"),
+            "ref_tolerance_1e-3_wall_s": ref["wall_s"],
+            "diff_to_ref_over_v0": dv / V0, "diff_to_ref_over_max_v_ref": dv / vmax_ref,
+            "max_v_ref_over_v0": vmax_ref / V0}
 
 
 def plot(results, path):
@@ -238,7 +250,9 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
     print(f"paper-box uncapped {u['grid']}: semi-implicit {u['semi_wall_s']:.3g} s, "
           f"{u['semi_steps']} steps, mean step {u['semi_mean_dt_over_explicit_limit']:.3g} x "
           f"viscous limit; RK4 projected {u['rk4_projected_wall_s']:.3g} s "
-          f"(speed-up {u['speedup_projected']:.3g})")
+          f"(speed-up {u['speedup_projected']:.3g}); difference to tolerance 1e-3: "
+          f"{u['diff_to_ref_over_v0']:.3g} v0 = {u['diff_to_ref_over_max_v_ref']:.3g} of its "
+          f"max |v|")
     path = out_dir / "semi_implicit.json"
     path.write_text(json.dumps(_json_safe(results), indent=2), encoding="utf-8")
     plot(results, out_dir / "semi_implicit.png")
