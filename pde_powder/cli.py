@@ -2,7 +2,8 @@
 
     pde-powder scene NAME                      print a built-in scene as TOML
     pde-powder scene --list                    list the built-in scenes
-    pde-powder run SCENE [--set KEY=VALUE ...] [--out FILE.h5] [--quiet]
+    pde-powder run SCENE [--set KEY=VALUE ...] [--out FILE.h5 | --no-out] [--quiet]
+    pde-powder run SCENE --explain             print terms, operators, trackers; no run
     pde-powder plot FILE.h5 [--time T] [--out DIR] [--threshold F]
 """
 
@@ -32,8 +33,12 @@ def _cmd_run(args) -> int:
     scene = load_scene(args.scene, args.set)  # validates before anything compiles
     from .simulation import Simulation
 
-    out = args.out if args.out is not None else f"{scene.name}.h5"
+    out = None if args.no_out else (args.out if args.out is not None else f"{scene.name}.h5")
     sim = Simulation(scene, out, progress=False if args.quiet else None)
+    out = sim.output  # None as well when diagnostics.fields = []
+    if args.explain:
+        print(sim.explain())
+        return 0
     if not args.quiet:
         lim = ", ".join(f"{k} {v:.3g} s" for k, v in sim.limits.items())
         print(f"scene {scene.name}: grid {sim.grid.shape}, stepper {sim.stepper.name}, "
@@ -41,7 +46,7 @@ def _cmd_run(args) -> int:
     result = sim.run()
     summary = {
         "scene": scene.name,
-        "output": str(out),
+        "output": str(out) if out is not None else None,
         "grid": list(sim.grid.shape),
         "dt_s": result.dt,
         "wall_time_s": round(result.wall_time, 3),
@@ -83,6 +88,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="dotted-key override (repeatable), e.g. run.t_end=0.5")
     r.add_argument("--out", help="HDF5 output file (default: SCENE_NAME.h5)")
+    r.add_argument("--no-out", action="store_true",
+                   help="write no output file (trackers still run)")
+    r.add_argument("--explain", action="store_true",
+                   help="print which terms, boundary operators, trackers and output the "
+                        "scene uses and why, then exit without running")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)
 

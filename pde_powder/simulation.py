@@ -22,7 +22,7 @@ from pde.solvers import Controller
 from pde.trackers import ProgressTracker
 
 from .diagnostics import TRACKERS, InstabilityGuard, SimulationUnstable, make_tracker
-from .io import mark_output, open_output
+from .io import mark_output, open_output, stored_fields
 from .model import PowderFlowPDE, initial_state, make_grid
 from .scene import Scene, SceneError, scene_to_toml
 from .stepping import choose_dt, make_solver, resolve_stepper
@@ -77,13 +77,26 @@ class Simulation:
                     raise ValueError(
                         f"diagnostics.trackers: {name!r} is not a registered tracker; "
                         f"choose from {sorted(TRACKERS)}")
+            model = scene.model
+            if self.stepper.name == "semi-implicit" and (not model.inertia
+                                                         or model.incompressible):
+                raise ValueError(
+                    "run.stepper = 'semi-implicit' supports only model.inertia = true and "
+                    "model.incompressible = false (its explicit part is the full kernel); "
+                    "use an explicit stepper (euler, runge-kutta, adams-bashforth)")
+            if not model.specialise and (not model.inertia or model.incompressible):
+                raise ValueError(
+                    "model.specialise = false needs model.inertia = true and "
+                    "model.incompressible = false (the full kernel has all terms)")
             self.grid = make_grid(scene)
             self.pde = PowderFlowPDE.from_scene(scene, rate=rate)
             self.state0 = initial_state(scene, self.grid)
         except ValueError as err:
             raise SceneError(str(err)) from err
         self._check_initial_state()
-        self.output = Path(output) if output is not None else None
+        # diagnostics.fields = [] asks for no output: no file is written at all
+        self.fields = scene.diagnostics.fields
+        self.output = Path(output) if output is not None and self.fields else None
         self.progress = scene.diagnostics.progress if progress is None else progress
         self.limits = self.initial_limits()
         self.dt = self._choose_dt()
@@ -143,8 +156,9 @@ class Simulation:
                                                  if n != "instability_guard"]
         storage = None
         if self.output is not None:
-            storage = open_output(self.output, scene_to_toml(scene))
-            ordered.append(storage.tracker(run.save_every))
+            storage = open_output(self.output, scene_to_toml(scene), fields=self.fields)
+            ordered.append(storage.tracker(run.save_every,
+                                           transformation=stored_fields(self.fields)))
         ordered.extend(extra_trackers)
         if self.progress:
             ordered.append(ProgressTracker(interrupts=max(run.t_end / 200, interval)))
@@ -173,6 +187,49 @@ class Simulation:
             where = f"; output so far kept in {self.output}" if self.output else ""
             raise SimulationUnstable(guard.failure + where)
         return result
+
+    def explain(self) -> str:
+        """What this run computes and why: the terms of the compiled rate, the boundary
+        operators, the stepper, the trackers and the output (nothing is compiled)."""
+        scene, run = self.scene, self.scene.run
+        terms, why = self.pde.rate_terms(self.grid)
+        lines = [f"scene {scene.name}: grid {self.grid.shape}, {self.grid.num_cells} cells, "
+                 f"threads {self.threads}"]
+        if scene.model.specialise:
+            lines.append(f"rate: specialised variant {terms.key} "
+                         f"({'all terms' if terms.is_full() else 'reduced'}; compiled once, "
+                         "then loaded from the disk cache)")
+        else:
+            lines.append("rate: full fused kernel (model.specialise = false)")
+        for name, reason in why.items():
+            lines.append(f"  {name:13s} {reason}")
+        lines.append("boundary operators:")
+        for side in ("x_lo", "x_hi", "y_lo", "y_hi", "z_lo", "z_hi"):
+            wall = scene.walls[side]
+            detail = ""
+            if wall.moving:
+                detail = (f": speed {wall.speed:g} m/s along {wall.direction}, "
+                          f"{wall.waveform} waveform" + (f", period {wall.period:g} s"
+                                                         if wall.period else ""))
+            axis = "xyz"[("x_lo", "x_hi", "y_lo", "y_hi", "z_lo", "z_hi").index(side) // 2]
+            skipped = not terms.axes["xyz".index(axis)]
+            lines.append(f"  {side:5s} {wall.kind}{detail}"
+                         + ("  (not applied: no face loop along this axis)" if skipped else ""))
+        lines.append(f"stepper: {self.stepper.name}, dt {self.dt:.4g} s, t_end {run.t_end:g} s "
+                     f"(~{math.ceil(run.t_end / self.dt)} steps), backend {run.backend}")
+        interval = self.tracker_interval()
+        if scene.diagnostics.trackers:
+            lines.append(f"trackers (every {interval:.4g} s): "
+                         + ", ".join(scene.diagnostics.trackers))
+        else:
+            lines.append("trackers: none")
+        if self.output is not None:
+            lines.append(f"output: {self.output}, fields {', '.join(self.fields)}, "
+                         f"every {run.save_every:.4g} s")
+        else:
+            why_none = ("diagnostics.fields = []" if not self.fields else "no output file asked")
+            lines.append(f"output: none ({why_none})")
+        return "\n".join(lines)
 
     def _finish_output(self, storage, controller, failure, wall) -> None:
         info = controller.info

@@ -30,15 +30,30 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def open_output(path: str | Path, scene_toml: str) -> pde.FileStorage:
-    """A FileStorage that truncates ``path`` and records the scene and versions."""
+def stored_fields(fields=("eps", "v")):
+    """py-pde storage transformation that keeps only ``fields`` (names from "eps", "v")
+    of the state [eps, v], or None when both are kept (the state is stored as is)."""
+    fields = tuple(fields)
+    if fields == ("eps", "v"):
+        return None
+    index = [("eps", "v").index(name) for name in fields]
+
+    def transformation(state, t):
+        return pde.FieldCollection([state[i].copy() for i in index], labels=list(fields))
+
+    return transformation
+
+
+def open_output(path: str | Path, scene_toml: str, fields=("eps", "v")) -> pde.FileStorage:
+    """A FileStorage that truncates ``path`` and records the scene, versions and the
+    names of the stored fields."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     info = {
         "scene_toml": scene_toml,
         "versions": package_versions(),
         "units": "SI: coordinates m, time s, v m/s, eps dimensionless",
-        "fields": ["eps", "v"],
+        "fields": list(fields),
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(),
     }
     return pde.FileStorage(str(path), info=info, write_mode="truncate")

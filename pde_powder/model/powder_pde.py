@@ -5,7 +5,10 @@ State: FieldCollection [eps (ScalarField), v (VectorField, m/s)] on a 3D
 
 The evolution rate is the fused finite-volume kernel of
 :mod:`pde_powder.physics.fv_kernel` (numba, cached on disk), with its numpy
-twin as :meth:`PowderFlowPDE.evolution_rate`. Boundary conditions are py-pde
+twin as :meth:`PowderFlowPDE.evolution_rate`. By default the compiled rate is a
+variant specialised to the scene (:meth:`PowderFlowPDE.rate_terms`,
+:mod:`pde_powder.physics.rate_variants`): only the terms, axes and velocity
+components the scene needs, decided once, when the rate is built. Boundary conditions are py-pde
 BC objects of :mod:`pde_powder.boundaries`; the kernel reads their
 ``kernel_code`` so the wall waveform is evaluated inside the compiled rate and
 nothing here hard-codes which wall moves.
@@ -25,6 +28,7 @@ from pde.pdes.base import PDEBase
 from ..boundaries import bc_data_for_wall
 from ..boundaries.walls import PowderWallBC
 from ..physics import fv_kernel as K
+from ..physics.rate_variants import RateTerms, specialised_rate
 from ..physics.rheology import dpressure_deps_np, frictional_viscosities_np
 
 SIDES = ("x_lo", "x_hi", "y_lo", "y_hi", "z_lo", "z_hi")
@@ -71,12 +75,19 @@ class PowderFlowPDE(PDEBase):
         gravity: (3,) m/s^2
         rate (str): implementation behind :meth:`evolution_rate` (py-pde's numpy
             backend): ``"numba"`` (compiled kernel, default) or ``"numpy"`` (twin)
+        inertia (bool): keep the advective momentum transport (False: Stokes flow)
+        incompressible (bool): freeze eps (no continuity update)
+        zero_velocity (3 bools): velocity components that are zero everywhere in the
+            initial state (the scene knows; a component also undriven by walls and
+            gravity along a one-cell periodic axis then stays zero and is not evolved)
+        specialise (bool): compile only the terms the PDE needs (False: full kernel)
     """
 
     explicit_time_dependence = True
 
     def __init__(self, material, walls: dict[str, Any], gravity=(0.0, 0.0, -9.81), *,
-                 rate: str = "numba"):
+                 rate: str = "numba", inertia: bool = True, incompressible: bool = False,
+                 zero_velocity=(False, False, False), specialise: bool = True):
         super().__init__()
         self.material = material
         self.walls = dict(walls)
@@ -85,13 +96,23 @@ class PowderFlowPDE(PDEBase):
             raise ValueError(f"rate = {rate!r}; allowed: 'numba', 'numpy'")
         self.rate = rate
         self.mat = pack_material(material)
+        self.inertia = bool(inertia)
+        self.incompressible = bool(incompressible)
+        self.zero_velocity = tuple(bool(z) for z in zero_velocity)
+        self.specialise = bool(specialise)
         self._codes_cache: dict[Any, tuple] = {}
+        self._rate_cache: dict[Any, Any] = {}
 
     @classmethod
     def from_scene(cls, scene, **kwargs) -> "PowderFlowPDE":
         """Build the PDE of a scene (material, walls, gravity)."""
         walls = {side: bc_data_for_wall(getattr(scene.walls, side)) for side in SIDES}
-        return cls(scene.material, walls, scene.gravity, **kwargs)
+        model = scene.model
+        opts = {"inertia": model.inertia, "incompressible": model.incompressible,
+                "specialise": model.specialise,
+                "zero_velocity": tuple(v == 0.0 for v in scene.initial.velocity)}
+        opts.update(kwargs)
+        return cls(scene.material, walls, scene.gravity, **opts)
 
     # ------------------------------------------------------------------
     def velocity_bcs(self, grid: CartesianGrid):
@@ -130,13 +151,83 @@ class PowderFlowPDE(PDEBase):
         return dx, self.gravity, self.mat, kind, par
 
     # ------------------------------------------------------------------
+    def rate_terms(self, grid: CartesianGrid) -> tuple[RateTerms, dict[str, str]]:
+        """The terms of the compiled rate on ``grid`` and, per term, why.
+
+        Returns (terms, reasons): ``reasons`` maps "material", "gravity", "advection",
+        "continuity", "axis x|y|z" and "component vx|vy|vz" to a sentence.
+        """
+        dx, kind, par = self.kernel_codes(grid)
+        powder = self.mat[K.MAT_KIND] == K.KIND_POWDER
+        why: dict[str, str] = {}
+        why["material"] = ("powder: pressure law, J2 invariant and frictional viscosities"
+                           if powder else "newtonian: constant viscosity, no frictional "
+                           "invariants")
+        gravity = bool(np.any(self.gravity != 0.0))
+        why["gravity"] = (f"on: g = {tuple(float(x) for x in self.gravity)} m/s^2" if gravity
+                          else "dropped: gravity is zero")
+        why["advection"] = ("on: inertia (model.inertia = true)" if self.inertia
+                            else "dropped: Stokes flow (model.inertia = false)")
+        why["continuity"] = ("dropped: eps frozen (model.incompressible = true)"
+                             if self.incompressible else "on: compressible (eps evolves)")
+        periodic = tuple(bool(p) for p in grid.periodic)
+        axes = []
+        for a in range(3):
+            one_cell = grid.shape[a] == 1
+            active = not (one_cell and periodic[a])
+            axes.append(active)
+            name = f"axis {'xyz'[a]}"
+            if not active:
+                why[name] = "no face loop: one periodic cell, nothing varies along it"
+            else:
+                walls = "periodic, no wall work" if periodic[a] else "walls"
+                why[name] = f"face loop over {grid.shape[a] + 1} faces ({walls})"
+        components = []
+        for c in range(3):
+            driven = [SIDES[side] for side in range(6)
+                      if kind[side] != K.BC_PERIODIC and par[side, 0] * par[side, 1 + c] != 0.0]
+            reasons = []
+            if axes[c]:
+                reasons.append(f"it varies along the active axis {'xyz'[c]}")
+            if not self.zero_velocity[c]:
+                reasons.append("the initial velocity has it (or is not known)")
+            if self.gravity[c] != 0.0:
+                reasons.append("gravity has it")
+            if driven:
+                reasons.append(f"walls {', '.join(driven)} move along it")
+            components.append(bool(reasons))
+            name = f"component v{'xyz'[c]}"
+            why[name] = ("evolved: " + "; ".join(reasons) if reasons else
+                         "not evolved: starts at zero and nothing drives it, stays zero")
+        terms = RateTerms(powder=bool(powder), gravity=gravity, advection=self.inertia,
+                          continuity=not self.incompressible, axes=tuple(axes),
+                          periodic=periodic, components=tuple(components))
+        return terms, why
+
+    def compiled_rate(self, grid: CartesianGrid):
+        """The compiled rate function (state_data, t, *kernel_args) used on ``grid``:
+        the scene-specialised variant, or the full fused kernel when ``specialise`` is
+        False and nothing is dropped on purpose (inertia, incompressible)."""
+        key = (grid.shape, tuple(grid.axes_bounds), tuple(grid.periodic))
+        if key not in self._rate_cache:  # decided once per grid, not per step
+            if not self.specialise:
+                if not self.inertia or self.incompressible:
+                    raise ValueError(
+                        "model.specialise = false needs model.inertia = true and "
+                        "model.incompressible = false (the full kernel has all terms)")
+                self._rate_cache[key] = K.evolution_rate
+            else:
+                self._rate_cache[key] = specialised_rate(self.rate_terms(grid)[0])
+        return self._rate_cache[key]
+
     def evolution_rate(self, state: FieldCollection, t: float = 0) -> FieldCollection:
         """d[eps, v]/dt (1/s, m/s^2) evaluated with the implementation ``self.rate``."""
         args = self.kernel_args(state.grid)
         if self.rate == "numba":
-            data = K.evolution_rate(state.data, float(t), *args)
+            data = self.compiled_rate(state.grid)(state.data, float(t), *args)
         else:
-            data = K.evolution_rate_np(state.data, float(t), *args)
+            data = K.evolution_rate_np(state.data, float(t), *args, advection=self.inertia,
+                                       continuity=not self.incompressible)
         out = state.copy()
         out.data[...] = data
         return out
@@ -144,10 +235,11 @@ class PowderFlowPDE(PDEBase):
     def make_evolution_rate(self, state: FieldCollection, backend="numba"):
         """Compiled rhs(state_data, t) for py-pde's numba backend."""
         dx, gravity, mat, kind, par = self.kernel_args(state.grid)
+        rate = self.compiled_rate(state.grid)
 
         @numba.njit
         def rhs(state_data, t):
-            return K.evolution_rate(state_data, t, dx, gravity, mat, kind, par)
+            return rate(state_data, t, dx, gravity, mat, kind, par)
 
         return rhs
 
@@ -155,7 +247,8 @@ class PowderFlowPDE(PDEBase):
     def face_fluxes(self, state: FieldCollection, t: float = 0.0):
         """Face fluxes (fx, fy, fz) of the scheme: component 0 volume-fraction flux
         (m/s), 1..3 momentum flux (Pa); numpy twin, for diagnostics."""
-        return K.face_fluxes_np(state.data, float(t), *self._flux_args(state.grid))
+        return K.face_fluxes_np(state.data, float(t), *self._flux_args(state.grid),
+                                advection=self.inertia)
 
     def _flux_args(self, grid):
         dx, gravity, mat, kind, par = self.kernel_args(grid)

@@ -327,8 +327,11 @@ def face_viscosities_np(state, t, dx, mat, bc_kind, bc_par):
     return face_fluxes_np(state, t, dx, mat, bc_kind, bc_par, visc_only=True)
 
 
-def face_fluxes_np(state, t, dx, mat, bc_kind, bc_par, visc_only=False):
-    """Numpy twin of :func:`face_fluxes`; returns the three flux arrays."""
+def face_fluxes_np(state, t, dx, mat, bc_kind, bc_par, visc_only=False, *, advection=True):
+    """Numpy twin of :func:`face_fluxes`; returns the three flux arrays.
+
+    ``advection=False`` leaves out the advective momentum flux ``rho_s m v_f`` (twin of
+    the Stokes variants of :mod:`pde_powder.physics.fv_reduced`)."""
     pad = np.pad(state, ((0, 0), (1, 1), (1, 1), (1, 1)))
     fill_ghosts_np(pad, t, bc_kind, bc_par)
     eps_p, v_p = pad[0], pad[1:]
@@ -380,18 +383,28 @@ def face_fluxes_np(state, t, dx, mat, bc_kind, bc_par, visc_only=False):
         flux[0] = m
         for c in range(3):
             t_ac = -mu * (grad[a, c] + grad[c, a]) + (p_f - lam * divv if c == a else 0.0)
-            flux[1 + c] = mat[MAT_RHO_S] * m * 0.5 * (vL[c] + vR[c]) + t_ac
+            adv = mat[MAT_RHO_S] * m * 0.5 * (vL[c] + vR[c]) if advection else 0.0
+            flux[1 + c] = adv + t_ac
         fluxes.append(flux)
     return fluxes
 
 
-def evolution_rate_np(state, t, dx, gravity, mat, bc_kind, bc_par):
-    """Numpy twin of :func:`evolution_rate`."""
-    fx, fy, fz = face_fluxes_np(state, t, dx, mat, bc_kind, bc_par)
+def evolution_rate_np(state, t, dx, gravity, mat, bc_kind, bc_par, *, advection=True,
+                      continuity=True):
+    """Numpy twin of :func:`evolution_rate`.
+
+    Twin of the reduced variants (:mod:`pde_powder.physics.fv_reduced`) too:
+    ``advection=False`` drops the advective momentum flux and the ``-v deps/dt`` term
+    (Stokes flow), ``continuity=False`` sets deps/dt = 0 (eps frozen; the mass flux
+    still enters the advection term). No gravity is ``gravity = 0``; skipped axes and
+    components are exact (their contributions vanish) and need no switch here.
+    """
+    fx, fy, fz = face_fluxes_np(state, t, dx, mat, bc_kind, bc_par, advection=advection)
     r = -(np.diff(fx, axis=1) / dx[0] + np.diff(fy, axis=2) / dx[1] + np.diff(fz, axis=3) / dx[2])
     out = np.empty_like(state)
-    out[0] = r[0]
+    out[0] = r[0] if continuity else 0.0
     eps = state[0]
     for c in range(3):
-        out[1 + c] = (r[1 + c] / mat[MAT_RHO_S] - state[1 + c] * r[0]) / eps + gravity[c]
+        transport = state[1 + c] * r[0] if advection else 0.0
+        out[1 + c] = (r[1 + c] / mat[MAT_RHO_S] - transport) / eps + gravity[c]
     return out

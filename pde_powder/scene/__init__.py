@@ -14,6 +14,7 @@ from .schema import (
     Grid,
     Initial,
     Material,
+    Model,
     NewtonianMaterial,
     PowderMaterial,
     Run,
@@ -35,7 +36,7 @@ from .toml_io import (
 
 __all__ = [
     "SceneError", "Scene", "Box", "Grid", "PowderMaterial", "NewtonianMaterial", "Material",
-    "Wall", "Walls", "Initial", "Run", "Diagnostics", "WALL_SIDES", "WALL_SIDE_AXIS",
+    "Wall", "Walls", "Initial", "Run", "Diagnostics", "Model", "WALL_SIDES", "WALL_SIDE_AXIS",
     "side_axis", "load_scene", "scene_from_dict", "scene_to_dict", "scene_to_toml",
     "scene_from_toml", "dict_to_toml", "apply_overrides", "builtin_scene_names",
     "builtin_scene", "builtin_scene_data", "override_strings",

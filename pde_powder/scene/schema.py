@@ -24,6 +24,7 @@ MATERIAL_KINDS = ("powder", "newtonian")
 INITIAL_KINDS = ("uniform", "hydrostatic")
 BACKENDS = ("numba", "numpy")
 DEFAULT_TRACKERS = ("mass_drift", "max_speed", "instability_guard")
+STORED_FIELDS = ("eps", "v")
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
 #: default minimal shear rate (1/s): wall speed 0.13e-3 m/s over the box height 0.0508 m
 DEFAULT_GDOT_MIN = 0.13e-3 / 0.0508
@@ -222,13 +223,31 @@ class Run:
 
 
 @dataclass(frozen=True)
+class Model:
+    """Which terms the compiled rate contains (decided when the scene is compiled).
+
+    inertia: keep the advective (inertial) momentum transport; false = Stokes flow,
+    rho eps dv/dt = -div T + rho eps g. incompressible: freeze eps at its initial
+    field (no continuity update; the velocity divergence is not constrained).
+    specialise: compile a rate with only the terms, axes and velocity components the
+    scene needs (false: the full fused kernel, e.g. for comparisons).
+    """
+
+    inertia: bool = True
+    incompressible: bool = False
+    specialise: bool = True
+
+
+@dataclass(frozen=True)
 class Diagnostics:
-    """Tracker names, tracker interval ``every`` (s; None = save_every/10) and
-    whether to show a progress bar."""
+    """Tracker names, tracker interval ``every`` (s; None = save_every/10),
+    whether to show a progress bar, and the fields written to the output file
+    (``fields``: a subset of "eps", "v"; empty = no output file is written)."""
 
     trackers: tuple[str, ...] = DEFAULT_TRACKERS
     every: float | None = None
     progress: bool = True
+    fields: tuple[str, ...] = STORED_FIELDS
 
 
 @dataclass(frozen=True)
@@ -246,6 +265,7 @@ class Scene:
     gravity: tuple[float, float, float] = DEFAULT_GRAVITY
     initial: Initial = field(default_factory=Initial)
     diagnostics: Diagnostics = field(default_factory=Diagnostics)
+    model: Model = field(default_factory=Model)
 
     @property
     def periodic(self) -> tuple[bool, bool, bool]:
@@ -274,7 +294,7 @@ class Scene:
 # --------------------------------------------------------------------------- key sets
 
 TOP_KEYS = ("name", "description", "box", "grid", "material", "walls", "gravity",
-            "initial", "run", "diagnostics")
+            "initial", "run", "diagnostics", "model")
 BOX_KEYS = ("size",)
 GRID_KEYS = ("cells",)
 POWDER_KEYS = ("kind",) + tuple(f.name for f in dataclasses.fields(PowderMaterial))
@@ -283,6 +303,7 @@ WALL_KEYS = tuple(f.name for f in dataclasses.fields(Wall))
 INITIAL_KEYS = tuple(f.name for f in dataclasses.fields(Initial))
 RUN_KEYS = tuple(f.name for f in dataclasses.fields(Run))
 DIAGNOSTICS_KEYS = tuple(f.name for f in dataclasses.fields(Diagnostics))
+MODEL_KEYS = tuple(f.name for f in dataclasses.fields(Model))
 
 #: dotted table path ("" = top level) -> keys the schema allows in it
 SCHEMA_TABLES: dict[str, tuple[str, ...]] = {
@@ -295,6 +316,7 @@ SCHEMA_TABLES: dict[str, tuple[str, ...]] = {
     "initial": INITIAL_KEYS,
     "run": RUN_KEYS,
     "diagnostics": DIAGNOSTICS_KEYS,
+    "model": MODEL_KEYS,
 }
 
 
@@ -558,10 +580,32 @@ def _diagnostics(value: Any) -> Diagnostics:
     if not isinstance(trackers, (list, tuple)) or not all(isinstance(x, str) and x.strip() for x in trackers):
         raise SceneError(f"diagnostics.trackers = {_fmt(trackers)} must be a list of non-empty strings")
     every = t.get("every")
+    fields = t.get("fields", STORED_FIELDS)
+    if not isinstance(fields, (list, tuple)) or not all(isinstance(x, str) for x in fields):
+        raise SceneError(f"diagnostics.fields = {_fmt(fields)} must be a list of field names "
+                         f"from {', '.join(map(repr, STORED_FIELDS))} (empty: no output file)")
+    for name in fields:
+        if name not in STORED_FIELDS:
+            raise SceneError(f"diagnostics.fields: {name!r} is not a stored field; "
+                             f"allowed: {', '.join(map(repr, STORED_FIELDS))}")
+    if len(set(fields)) != len(fields):
+        raise SceneError(f"diagnostics.fields = {_fmt(fields)} names a field twice")
     return Diagnostics(
         trackers=tuple(trackers),
         every=None if every is None else _positive("diagnostics.every", every, "s"),
         progress=_bool("diagnostics.progress", t.get("progress", True)),
+        # stored in the canonical order, so the file layout does not depend on the list
+        fields=tuple(f for f in STORED_FIELDS if f in fields),
+    )
+
+
+def _model(value: Any) -> Model:
+    t = _table("model", value, MODEL_KEYS)
+    d = Model()
+    return Model(
+        inertia=_bool("model.inertia", t.get("inertia", d.inertia)),
+        incompressible=_bool("model.incompressible", t.get("incompressible", d.incompressible)),
+        specialise=_bool("model.specialise", t.get("specialise", d.specialise)),
     )
 
 
@@ -595,6 +639,7 @@ def scene_from_dict(data: dict) -> Scene:
         initial=_initial(t.get("initial", {}), material),
         run=_run(_required_top(t, "run")),
         diagnostics=_diagnostics(t.get("diagnostics", {})),
+        model=_model(t.get("model", {})),
     )
 
 
@@ -629,4 +674,5 @@ def scene_to_dict(scene: Scene) -> dict:
         "initial": _fields(scene.initial),
         "run": _fields(scene.run),
         "diagnostics": _fields(scene.diagnostics),
+        "model": _fields(scene.model),
     }

@@ -1,0 +1,272 @@
+"""Template of the scene-specialised fused rate (see :mod:`.rate_variants`).
+
+The same finite-volume scheme as :func:`pde_powder.physics.fv_kernel.evolution_rate`
+(same face stencil, same expression order), with the terms a scene does not need
+removed at compile time. The term switches are the module constants between the
+``>>> terms`` / ``<<< terms`` markers below; numba freezes module globals as
+compile-time constants, so every ``if FLAG:`` is folded away by the compiler and a
+variant carries no branch for a dropped term. :mod:`.rate_variants` writes one copy
+of this file per switch combination into the numba cache folder, imports it and
+lets numba cache it on disk like any other module (``cache=True`` does not work for
+closures built at run time; a real file per combination does).
+
+As written here (all switches on, powder) the module is the full rate and is used by
+the tests as one more variant.
+
+Switches:
+
+- ``POWDER``: frictional powder (pressure law, J2, frictional viscosities) or
+  Newtonian fluid (weakly compressible pressure, constant mu, no invariants);
+- ``GRAVITY``: add the body force g (m/s^2);
+- ``ADVECTION``: the inertial transport ``rho_s eps_f u_n v_f`` of momentum and the
+  product-rule term ``-v deps/dt`` (both off together: Stokes flow, ``rho eps dv/dt =
+  -div T + rho eps g``);
+- ``CONTINUITY``: the volume-fraction update; off: ``deps/dt = 0`` (eps frozen at its
+  initial field; the velocity divergence is not constrained);
+- ``AXES[a]``: a face loop along axis a. An axis with one cell that is periodic has
+  no variation, so its face fluxes cancel exactly and its tangential derivatives
+  vanish exactly: the loop, the derivative column and its ghost layer are skipped;
+- ``PERIODIC[a]``: periodic axis (ghost copy, no wall masking of the mass flux);
+- ``COMPONENTS[c]``: velocity component c is evolved; a dropped component is one that
+  stays identically zero (its rate is written as 0).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from pde_powder.physics.fv_kernel import (
+    MAT_C,
+    MAT_DELTA,
+    MAT_EPS0,
+    MAT_EPS_MAX,
+    MAT_EPS_MIN,
+    MAT_ETA,
+    MAT_FR,
+    MAT_GDOT_MIN,
+    MAT_MU_CAP,
+    MAT_MU_N,
+    MAT_P,
+    MAT_RHO_S,
+    MAT_SIN_PHI,
+    MAT_VISCOUS,
+    _face_layout,
+    _fill_side,
+)
+from pde_powder.physics.rheology import (
+    frictional_viscosities,
+    j2_invariant,
+    pressure,
+    pressure_newtonian,
+)
+
+# >>> terms (rewritten in every generated variant by rate_variants.render_variant)
+POWDER = True
+GRAVITY = True
+ADVECTION = True
+CONTINUITY = True
+AXES = (True, True, True)
+PERIODIC = (False, False, False)
+COMPONENTS = (True, True, True)
+# <<< terms
+
+
+@numba.njit(cache=True)
+def fill_ghosts(pad, t, bc_kind, bc_par):
+    """Ghost cells of the padded state ``pad`` (4, nx+2, ny+2, nz+2) at time ``t`` (s),
+    as :func:`fv_kernel.fill_ghosts`, for the axes that have a face loop only (the
+    ghost layer of a skipped axis is never read)."""
+    for axis in range(3):
+        if not AXES[axis]:
+            continue
+        if axis == 0:
+            view = pad
+        elif axis == 1:
+            view = pad.transpose(0, 2, 1, 3)
+        else:
+            view = pad.transpose(0, 3, 2, 1)
+        n = view.shape[1] - 2
+        if PERIODIC[axis]:
+            view[:, 0] = view[:, n]
+            view[:, n + 1] = view[:, 1]
+        else:
+            _fill_side(view, axis, False, bc_kind[2 * axis], bc_par[2 * axis], t)
+            _fill_side(view, axis, True, bc_kind[2 * axis + 1], bc_par[2 * axis + 1], t)
+
+
+@numba.njit(inline="always", cache=True)
+def _pressure(eps, mat):
+    """Pressure (Pa) at volume fraction ``eps``; the material kind is a constant."""
+    if POWDER:
+        return pressure(eps, mat[MAT_FR], mat[MAT_EPS_MIN], mat[MAT_EPS_MAX], mat[MAT_ETA],
+                        mat[MAT_P], mat[MAT_DELTA])
+    return pressure_newtonian(eps, mat[MAT_RHO_S], mat[MAT_C], mat[MAT_EPS0])
+
+
+@numba.njit(inline="always", cache=True)
+def _viscosity(grad, divv, p_f, mat):
+    """(mu, kap) in Pa s on a face; the Newtonian variant computes no invariant."""
+    if POWDER:
+        j2 = j2_invariant(
+            grad[0, 0], grad[1, 1], grad[2, 2],
+            0.5 * (grad[0, 1] + grad[1, 0]),
+            0.5 * (grad[1, 2] + grad[2, 1]),
+            0.5 * (grad[0, 2] + grad[2, 0]),
+        )
+        return frictional_viscosities(p_f, j2, divv, mat[MAT_SIN_PHI], mat[MAT_GDOT_MIN],
+                                      mat[MAT_MU_CAP])
+    return mat[MAT_MU_N], 0.0
+
+
+@numba.njit(inline="always", cache=True)
+def _gradient(flat, L, R, a, strides, inv_dx, grad):
+    """grad[c, b] = d v_c / d x_b (1/s) on the face between flat cells L and R (normal
+    a), the stencil of :func:`fv_kernel._face_gradient`; entries of skipped axes and
+    components are left untouched (the caller keeps them 0)."""
+    for b in range(3):
+        if not AXES[b]:
+            continue
+        if b == a:
+            for c in range(3):
+                if COMPONENTS[c]:
+                    grad[c, b] = (flat[1 + c, R] - flat[1 + c, L]) * inv_dx[b]
+        else:
+            sb = strides[b]
+            for c in range(3):
+                if COMPONENTS[c]:
+                    grad[c, b] = 0.25 * inv_dx[b] * (
+                        flat[1 + c, L + sb] - flat[1 + c, L - sb]
+                        + flat[1 + c, R + sb] - flat[1 + c, R - sb]
+                    )
+
+
+@numba.njit(cache=True, parallel=True)
+def _faces_along(a, flat, pcell, shape, inv_dx, mat, flux):
+    """Fluxes through the faces normal to axis ``a`` into ``flux`` (4, nf0, nf1, nf2):
+    row 0 volume-fraction flux (m/s), rows 1..3 momentum flux (Pa)."""
+    st0, st1, sa, o0, o1, o2 = _face_layout(a, shape)
+    strides = (st0, st1, 1)
+    nf0, nf1, nf2 = flux.shape[1], flux.shape[2], flux.shape[3]
+    n_a = shape[a]
+    rho_s = mat[MAT_RHO_S]
+    viscous = mat[MAT_VISCOUS] != 0.0
+    wall = not PERIODIC[a]
+    for i in numba.prange(nf0):
+        grad = np.zeros((3, 3))
+        for j in range(nf1):
+            for k in range(nf2):
+                L = (i + o0) * st0 + (j + o1) * st1 + (k + o2)
+                R = L + sa
+                f_idx = i if a == 0 else (j if a == 1 else k)
+                boundary = wall and (f_idx == 0 or f_idx == n_a)
+                _gradient(flat, L, R, a, strides, inv_dx, grad)
+                divv = grad[0, 0] + grad[1, 1] + grad[2, 2]
+                p_f = 0.5 * (pcell[L] + pcell[R])
+                mu, kap = _viscosity(grad, divv, p_f, mat)
+                if not viscous:
+                    mu = 0.0
+                    kap = 0.0
+                lam = kap - 2.0 / 3.0 * mu
+                m = 0.0
+                if ADVECTION or CONTINUITY:
+                    eps_f = 0.5 * (flat[0, L] + flat[0, R])
+                    u_n = 0.5 * (flat[1 + a, L] + flat[1 + a, R])
+                    m = 0.0 if boundary else eps_f * u_n
+                flux[0, i, j, k] = m
+                for c in range(3):
+                    if not COMPONENTS[c]:
+                        continue
+                    t_ac = -mu * (grad[a, c] + grad[c, a])
+                    if c == a:
+                        t_ac += p_f - lam * divv
+                    if ADVECTION:
+                        v_f = 0.5 * (flat[1 + c, L] + flat[1 + c, R])
+                        flux[1 + c, i, j, k] = rho_s * m * v_f + t_ac
+                    else:
+                        flux[1 + c, i, j, k] = t_ac
+
+
+@numba.njit(cache=True)
+def _cell_pressures(flat, mat, out):
+    """Pressure (Pa) of every padded cell from its eps."""
+    for idx in range(flat.shape[1]):
+        out[idx] = _pressure(flat[0, idx], mat)
+
+
+@numba.njit(cache=True)
+def face_fluxes(state, t, dx, mat, bc_kind, bc_par, fx, fy, fz):
+    """Face fluxes of ``state`` (4, nx, ny, nz) at ``t`` (s) into ``fx`` (4, nx+1, ny, nz),
+    ``fy`` (4, nx, ny+1, nz), ``fz`` (4, nx, ny, nz+1) for the axes in ``AXES`` (the
+    arrays of a skipped axis are not touched). Row 0: volume-fraction flux (m/s),
+    rows 1..3: momentum flux (Pa); rows of dropped components are not written."""
+    n0, n1, n2 = state.shape[1], state.shape[2], state.shape[3]
+    pad = np.empty((4, n0 + 2, n1 + 2, n2 + 2))
+    pad[:, 1:-1, 1:-1, 1:-1] = state
+    fill_ghosts(pad, t, bc_kind, bc_par)
+    flat = pad.reshape((4, -1))
+    pcell = np.empty(flat.shape[1])
+    _cell_pressures(flat, mat, pcell)
+    inv_dx = 1.0 / dx
+    shape = (n0, n1, n2)
+    if AXES[0]:
+        _faces_along(0, flat, pcell, shape, inv_dx, mat, fx)
+    if AXES[1]:
+        _faces_along(1, flat, pcell, shape, inv_dx, mat, fy)
+    if AXES[2]:
+        _faces_along(2, flat, pcell, shape, inv_dx, mat, fz)
+
+
+@numba.njit(cache=True, parallel=True)
+def evolution_rate(state, t, dx, gravity, mat, bc_kind, bc_par):
+    """d[eps, v]/dt (1/s, m/s^2), shape of ``state``, with this variant's terms.
+
+    Same arguments as :func:`pde_powder.physics.fv_kernel.evolution_rate`: state (4, nx,
+    ny, nz) of eps and v (m/s), t (s), dx (3,) cell sizes (m), gravity (3,) (m/s^2),
+    packed material and boundary codes.
+    """
+    n0, n1, n2 = state.shape[1], state.shape[2], state.shape[3]
+    # a skipped axis gets an empty flux array: nothing is computed or read there
+    fx = np.empty((4, n0 + 1, n1, n2) if AXES[0] else (4, 0, 0, 0))
+    fy = np.empty((4, n0, n1 + 1, n2) if AXES[1] else (4, 0, 0, 0))
+    fz = np.empty((4, n0, n1, n2 + 1) if AXES[2] else (4, 0, 0, 0))
+    face_fluxes(state, t, dx, mat, bc_kind, bc_par, fx, fy, fz)
+    out = np.empty_like(state)
+    ix, iy, iz = 1.0 / dx[0], 1.0 / dx[1], 1.0 / dx[2]
+    inv_rho_s = 1.0 / mat[MAT_RHO_S]
+    for i in numba.prange(n0):
+        for j in range(n1):
+            for k in range(n2):
+                # the sums are built in the full kernel's order (x, then y, then z)
+                r0 = 0.0
+                if ADVECTION or CONTINUITY:
+                    s = 0.0
+                    if AXES[0]:
+                        s += (fx[0, i + 1, j, k] - fx[0, i, j, k]) * ix
+                    if AXES[1]:
+                        s += (fy[0, i, j + 1, k] - fy[0, i, j, k]) * iy
+                    if AXES[2]:
+                        s += (fz[0, i, j, k + 1] - fz[0, i, j, k]) * iz
+                    r0 = -s
+                out[0, i, j, k] = r0 if CONTINUITY else 0.0
+                eps = state[0, i, j, k]
+                for c in range(1, 4):
+                    if not COMPONENTS[c - 1]:
+                        out[c, i, j, k] = 0.0
+                        continue
+                    s = 0.0
+                    if AXES[0]:
+                        s += (fx[c, i + 1, j, k] - fx[c, i, j, k]) * ix
+                    if AXES[1]:
+                        s += (fy[c, i, j + 1, k] - fy[c, i, j, k]) * iy
+                    if AXES[2]:
+                        s += (fz[c, i, j, k + 1] - fz[c, i, j, k]) * iz
+                    rc = -s
+                    if ADVECTION:
+                        acc = (rc * inv_rho_s - state[c, i, j, k] * r0) / eps
+                    else:
+                        acc = (rc * inv_rho_s) / eps
+                    if GRAVITY:
+                        acc = acc + gravity[c - 1]
+                    out[c, i, j, k] = acc
+    return out
