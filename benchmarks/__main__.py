@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-BENCHMARKS = ("stepper_comparison",)
+BENCHMARKS = ("stepper_comparison", "reduced_terms")
 
 
 def main(argv=None) -> int:
