@@ -71,6 +71,12 @@ PERIODIC = (False, False, False)
 COMPONENTS = (True, True, True)
 # <<< terms
 
+# Scalar summaries: a per-entry test ``COMPONENTS[c]`` with a run-time c is a switch on
+# a constant tuple, which the compiler does not always fold (measured: 5 % on the
+# Newtonian 3D rate); ``ALL_... or`` removes it wherever nothing is dropped.
+ALL_AXES = AXES[0] and AXES[1] and AXES[2]
+ALL_COMPONENTS = COMPONENTS[0] and COMPONENTS[1] and COMPONENTS[2]
+
 
 @numba.njit(cache=True)
 def fill_ghosts(pad, t, bc_kind, bc_par):
@@ -78,7 +84,7 @@ def fill_ghosts(pad, t, bc_kind, bc_par):
     as :func:`fv_kernel.fill_ghosts`, for the axes that have a face loop only (the
     ghost layer of a skipped axis is never read)."""
     for axis in range(3):
-        if not AXES[axis]:
+        if not (ALL_AXES or AXES[axis]):
             continue
         if axis == 0:
             view = pad
@@ -125,16 +131,16 @@ def _gradient(flat, L, R, a, strides, inv_dx, grad):
     a), the stencil of :func:`fv_kernel._face_gradient`; entries of skipped axes and
     components are left untouched (the caller keeps them 0)."""
     for b in range(3):
-        if not AXES[b]:
+        if not (ALL_AXES or AXES[b]):
             continue
         if b == a:
             for c in range(3):
-                if COMPONENTS[c]:
+                if ALL_COMPONENTS or COMPONENTS[c]:
                     grad[c, b] = (flat[1 + c, R] - flat[1 + c, L]) * inv_dx[b]
         else:
             sb = strides[b]
             for c in range(3):
-                if COMPONENTS[c]:
+                if ALL_COMPONENTS or COMPONENTS[c]:
                     grad[c, b] = 0.25 * inv_dx[b] * (
                         flat[1 + c, L + sb] - flat[1 + c, L - sb]
                         + flat[1 + c, R + sb] - flat[1 + c, R - sb]
@@ -153,7 +159,8 @@ def _faces_along(a, flat, pcell, shape, inv_dx, mat, flux):
     viscous = mat[MAT_VISCOUS] != 0.0
     wall = not PERIODIC[a]
     for i in numba.prange(nf0):
-        grad = np.zeros((3, 3))
+        # entries of skipped axes and components are never written: they must be 0
+        grad = np.empty((3, 3)) if ALL_AXES and ALL_COMPONENTS else np.zeros((3, 3))
         for j in range(nf1):
             for k in range(nf2):
                 L = (i + o0) * st0 + (j + o1) * st1 + (k + o2)
@@ -175,7 +182,7 @@ def _faces_along(a, flat, pcell, shape, inv_dx, mat, flux):
                     m = 0.0 if boundary else eps_f * u_n
                 flux[0, i, j, k] = m
                 for c in range(3):
-                    if not COMPONENTS[c]:
+                    if not (ALL_COMPONENTS or COMPONENTS[c]):
                         continue
                     t_ac = -mu * (grad[a, c] + grad[c, a])
                     if c == a:
@@ -217,6 +224,27 @@ def face_fluxes(state, t, dx, mat, bc_kind, bc_par, fx, fy, fz):
         _faces_along(2, flat, pcell, shape, inv_dx, mat, fz)
 
 
+@numba.njit(inline="always", cache=True)
+def _flux_difference(fx, fy, fz, c, i, j, k, ix, iy, iz):
+    """Sum over the active axes of (flux out - flux in) / dx of row c at cell (i, j, k),
+    in the full kernel's order and form (x, then y, then z)."""
+    if ALL_AXES:
+        # the full kernel's expression as is: the sum started at 0.0 below made the whole
+        # glycerin-box rate 5 % slower than the full kernel (0.0 + x is not folded, for
+        # signed zeros, and the loop compiles differently)
+        return ((fx[c, i + 1, j, k] - fx[c, i, j, k]) * ix
+                + (fy[c, i, j + 1, k] - fy[c, i, j, k]) * iy
+                + (fz[c, i, j, k + 1] - fz[c, i, j, k]) * iz)
+    s = 0.0
+    if AXES[0]:
+        s += (fx[c, i + 1, j, k] - fx[c, i, j, k]) * ix
+    if AXES[1]:
+        s += (fy[c, i, j + 1, k] - fy[c, i, j, k]) * iy
+    if AXES[2]:
+        s += (fz[c, i, j, k + 1] - fz[c, i, j, k]) * iz
+    return s
+
+
 @numba.njit(cache=True, parallel=True)
 def evolution_rate(state, t, dx, gravity, mat, bc_kind, bc_par):
     """d[eps, v]/dt (1/s, m/s^2), shape of ``state``, with this variant's terms.
@@ -237,31 +265,16 @@ def evolution_rate(state, t, dx, gravity, mat, bc_kind, bc_par):
     for i in numba.prange(n0):
         for j in range(n1):
             for k in range(n2):
-                # the sums are built in the full kernel's order (x, then y, then z)
                 r0 = 0.0
                 if ADVECTION or CONTINUITY:
-                    s = 0.0
-                    if AXES[0]:
-                        s += (fx[0, i + 1, j, k] - fx[0, i, j, k]) * ix
-                    if AXES[1]:
-                        s += (fy[0, i, j + 1, k] - fy[0, i, j, k]) * iy
-                    if AXES[2]:
-                        s += (fz[0, i, j, k + 1] - fz[0, i, j, k]) * iz
-                    r0 = -s
+                    r0 = -_flux_difference(fx, fy, fz, 0, i, j, k, ix, iy, iz)
                 out[0, i, j, k] = r0 if CONTINUITY else 0.0
                 eps = state[0, i, j, k]
                 for c in range(1, 4):
-                    if not COMPONENTS[c - 1]:
+                    if not (ALL_COMPONENTS or COMPONENTS[c - 1]):
                         out[c, i, j, k] = 0.0
                         continue
-                    s = 0.0
-                    if AXES[0]:
-                        s += (fx[c, i + 1, j, k] - fx[c, i, j, k]) * ix
-                    if AXES[1]:
-                        s += (fy[c, i, j + 1, k] - fy[c, i, j, k]) * iy
-                    if AXES[2]:
-                        s += (fz[c, i, j, k + 1] - fz[c, i, j, k]) * iz
-                    rc = -s
+                    rc = -_flux_difference(fx, fy, fz, c, i, j, k, ix, iy, iz)
                     if ADVECTION:
                         acc = (rc * inv_rho_s - state[c, i, j, k] * r0) / eps
                     else:
