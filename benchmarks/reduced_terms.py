@@ -5,11 +5,14 @@ the variant) against a second run (loads it from the disk cache).
 Rate timing (one process, one numba thread, as :class:`~pde_powder.simulation.Simulation`
 runs grids below 20 000 cells): for each case the scene's initial state is given a
 smooth, non-trivial velocity (walls' direction along x, plus small y and z parts where
-those components are evolved) and every kernel of the case is timed on the same
-state and arguments: ``per_call_s`` is the median over ``repeats`` (7, tiny 3) of the
-mean time of ``calls`` evaluations (about 0.2 s per repeat, tiny 0.02 s), after one
-untimed call whose time is reported separately as ``first_call_s`` (compile or cache
-load). ``ratio`` is full / reduced from the same run. A time step of an explicit
+those components are evolved) and the full kernel and the variant are timed on the same
+state and arguments, their repeats alternating: ``per_call_s`` is the median over
+``repeats`` (9, tiny 3) of the mean time of ``calls`` evaluations (about 0.1 s per
+repeat, tiny 0.01 s), after one untimed call whose time is reported separately as
+``first_call_s`` (compile or cache load). The clock is the process CPU time
+(``time.process_time``): on a shared machine it is far steadier than wall time, and with
+one thread it is the time the evaluation needs. ``ratio`` is full / reduced from the
+same run. A time step of an explicit
 stepper costs its stage count (RK4: 4) rate evaluations plus py-pde's loop overhead.
 
 Cases: ``paper-box`` (powder, 3D; the all-terms variant against the full kernel shows
@@ -114,21 +117,28 @@ def _probe_state(sim: Simulation) -> np.ndarray:
     return data
 
 
-def _time_calls(fn, args, target_s: float, repeats: int) -> tuple[float, float, int]:
-    t0 = time.perf_counter()
-    fn(*args)
-    first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    fn(*args)
-    once = max(time.perf_counter() - t0, 1e-7)
-    calls = max(1, int(target_s / once))
-    means = []
-    for _ in range(repeats):
+def _time_calls(fns: dict, args, target_s: float, repeats: int) -> dict:
+    """name -> (first_call_s, per_call_s, calls) for the functions ``fns``, all called
+    on ``args``; the repeats of the functions alternate, so that a change of the load
+    of the machine hits all of them alike."""
+    first, calls = {}, {}
+    for name, fn in fns.items():
         t0 = time.perf_counter()
-        for _ in range(calls):
+        fn(*args)
+        first[name] = time.perf_counter() - t0  # wall time: compile or cache load
+        t0 = time.process_time()
+        for _ in range(3):
             fn(*args)
-        means.append((time.perf_counter() - t0) / calls)
-    return first, statistics.median(means), calls
+        once = max((time.process_time() - t0) / 3, 1e-7)
+        calls[name] = max(1, int(target_s / once))
+    means = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            t0 = time.process_time()
+            for _ in range(calls[name]):
+                fn(*args)
+            means[name].append((time.process_time() - t0) / calls[name])
+    return {name: (first[name], statistics.median(means[name]), calls[name]) for name in fns}
 
 
 def bench_case(name: str, spec: dict, tiny: bool, repeats: int, target_s: float) -> dict:
@@ -136,7 +146,8 @@ def bench_case(name: str, spec: dict, tiny: bool, repeats: int, target_s: float)
     full_sim = _simulation(spec["scene"], base + ["model.specialise=false"])
     state = _probe_state(full_sim)
     args = (state, 0.1, *full_sim.pde.kernel_args(full_sim.grid))
-    first, per_call, calls = _time_calls(K.evolution_rate, args, target_s, repeats)
+    ((first, per_call, calls),) = _time_calls({"full": K.evolution_rate}, args, target_s,
+                                             repeats).values()
     rows = {"full kernel": {"key": "fv_kernel.evolution_rate", "first_call_s": first,
                             "per_call_s": per_call, "calls": calls, "ratio": 1.0}}
     ref = K.evolution_rate(*args)
@@ -147,9 +158,10 @@ def bench_case(name: str, spec: dict, tiny: bool, repeats: int, target_s: float)
         vargs = (vstate, 0.1, *sim.pde.kernel_args(sim.grid))
         # the full kernel on the variant's own arguments (gravity, state) as well, so
         # that each ratio compares the same inputs
-        first_v, per_v, calls_v = _time_calls(specialised_rate(terms), vargs, target_s,
-                                              repeats)
-        _, per_full_v, _ = _time_calls(K.evolution_rate, vargs, target_s, repeats)
+        timed = _time_calls({"variant": specialised_rate(terms), "full": K.evolution_rate},
+                            vargs, target_s, repeats)
+        first_v, per_v, calls_v = timed["variant"]
+        per_full_v = timed["full"][1]
         rows[label] = {"key": terms.key, "first_call_s": first_v, "per_call_s": per_v,
                        "calls": calls_v, "full_per_call_s": per_full_v,
                        "ratio": per_full_v / per_v}
@@ -236,7 +248,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
     """Run the benchmark; returns the results dict that is also written as JSON."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    repeats, target_s = (3, 0.02) if tiny else (7, 0.2)
+    repeats, target_s = (3, 0.01) if tiny else (9, 0.1)
     t0 = time.perf_counter()
     threads = numba.get_num_threads()
     numba.set_num_threads(1)
@@ -251,7 +263,9 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
             startup.append(bench_startup(scene, overrides, cache_dir))
     results = {"benchmark": "reduced_terms", "tiny": bool(tiny), "machine": machine_info(),
                "settings": {"repeats": repeats, "seconds_per_repeat": target_s,
-                            "numba_threads": 1, "statistic": "median of repeat means"},
+                            "numba_threads": 1, "clock": "process CPU time",
+                            "statistic": "median of repeat means",
+                            "startup_clock": "wall time inside the child process"},
                "cases": cases, "startup": startup,
                "total_s": time.perf_counter() - t0}
     print_table(results)
