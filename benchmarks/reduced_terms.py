@@ -12,7 +12,12 @@ repeat, tiny 0.01 s), after one untimed call whose time is reported separately a
 ``first_call_s`` (compile or cache load). The clock is the process CPU time
 (``time.process_time``): on a shared machine it is far steadier than wall time, and with
 one thread it is the time the evaluation needs. ``ratio`` is full / reduced from the
-same run. A time step of an explicit
+same run. ``fresh_per_call_s``: the same variant timed the same way in a fresh
+interpreter that calls nothing else (median of 5 repeats). It differs from ``per_call_s``
+for the small 1D rates (plates: 22-25 us fresh against 9 us, reproducibly; one unrelated
+``np.zeros`` in the fresh interpreter brings it to 9 us, no page faults are involved and
+the full kernel shows no such change: a heap-placement effect whose cause was not found),
+so both are reported. A time step of an explicit
 stepper costs its stage count (RK4: 4) rate evaluations plus py-pde's loop overhead.
 
 Cases: ``paper-box`` (powder, 3D; the all-terms variant against the full kernel shows
@@ -99,6 +104,39 @@ print(time.perf_counter() - t0)
 """
 
 
+_FRESH_CHILD = """
+import statistics, sys, time
+import numba
+numba.set_num_threads(1)
+from benchmarks.reduced_terms import _probe_state, _simulation
+sim = _simulation(sys.argv[1], sys.argv[3:])
+rate = sim.pde.compiled_rate(sim.grid)
+args = (_probe_state(sim), 0.1, *sim.pde.kernel_args(sim.grid))
+rate(*args)
+t0 = time.process_time()
+for _ in range(3):
+    rate(*args)
+calls = max(1, int(float(sys.argv[2]) / max((time.process_time() - t0) / 3, 1e-7)))
+means = []
+for _ in range(5):
+    t0 = time.process_time()
+    for _ in range(calls):
+        rate(*args)
+    means.append((time.process_time() - t0) / calls)
+print(statistics.median(means))
+"""
+
+
+def _fresh_per_call(scene_name: str, overrides, target_s: float) -> float:
+    """Time per call (s) of the scene's compiled rate in a fresh interpreter."""
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    root = Path(__file__).resolve().parents[1]
+    res = subprocess.run([sys.executable, "-c", _FRESH_CHILD, scene_name, repr(target_s),
+                          *overrides], capture_output=True, text=True, check=True, env=env,
+                         cwd=root)
+    return float(res.stdout.split()[-1])
+
+
 def _simulation(scene_name: str, overrides) -> Simulation:
     return Simulation(load_scene(scene_name, ["diagnostics.progress=false", *overrides]),
                       progress=False)
@@ -164,7 +202,9 @@ def bench_case(name: str, spec: dict, tiny: bool, repeats: int, target_s: float)
         per_full_v = timed["full"][1]
         rows[label] = {"key": terms.key, "first_call_s": first_v, "per_call_s": per_v,
                        "calls": calls_v, "full_per_call_s": per_full_v,
-                       "ratio": per_full_v / per_v}
+                       "ratio": per_full_v / per_v,
+                       "fresh_per_call_s": _fresh_per_call(spec["scene"], base + extra,
+                                                           target_s)}
         if terms.is_full():
             rows[label]["max_abs_diff_to_full"] = float(
                 np.max(np.abs(specialised_rate(terms)(*args) - ref)))
@@ -192,15 +232,17 @@ def bench_startup(scene: str, overrides, cache_dir: str) -> dict:
 
 def print_table(results: dict) -> None:
     head = (f"{'case':<14} {'grid':<12} {'rate':<24} {'per call (us)':>13} "
-            f"{'full (us)':>10} {'full/red.':>9} {'first call (s)':>14}")
+            f"{'full (us)':>10} {'full/red.':>9} {'fresh (us)':>10} {'first call (s)':>14}")
     print(head)
     print("-" * len(head))
     for case, res in results["cases"].items():
         grid = "x".join(map(str, res["grid"]))
         for label, r in res["rows"].items():
             full = r.get("full_per_call_s", r["per_call_s"])
+            fresh = f"{1e6 * r['fresh_per_call_s']:10.1f}" if "fresh_per_call_s" in r else (
+                f"{'-':>10}")
             print(f"{case:<14} {grid:<12} {label:<24} {1e6 * r['per_call_s']:13.1f} "
-                  f"{1e6 * full:10.1f} {r['ratio']:9.2f} {r['first_call_s']:14.3f}")
+                  f"{1e6 * full:10.1f} {r['ratio']:9.2f} {fresh} {r['first_call_s']:14.3f}")
     print()
     print(f"{'start-up':<14} {'first run (s)':>14} {'second run (s)':>15} {'saved (s)':>10}")
     for s in results["startup"]:

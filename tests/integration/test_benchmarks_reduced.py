@@ -27,6 +27,8 @@ def test_reduced_terms_tiny(tmp_path):
             for key in ("per_call_s", "first_call_s", "ratio"):
                 assert r[key] is not None and math.isfinite(r[key]) and r[key] > 0, (
                     case, label, key)
+            if label != "full kernel":
+                assert r["fresh_per_call_s"] > 0 and math.isfinite(r["fresh_per_call_s"])
             if "max_abs_diff_to_full" in r:  # the all-terms variant is the full kernel
                 assert r["max_abs_diff_to_full"] == 0.0
     # the 1D scenes really get a reduced variant
