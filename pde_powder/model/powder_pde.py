@@ -188,13 +188,13 @@ class PowderFlowPDE(PDEBase):
                       if kind[side] != K.BC_PERIODIC and par[side, 0] * par[side, 1 + c] != 0.0]
             reasons = []
             if axes[c]:
-                reasons.append(f"it varies along the active axis {'xyz'[c]}")
+                reasons.append(f"it can vary along its own axis {'xyz'[c]} (face loop)")
             if not self.zero_velocity[c]:
                 reasons.append("the initial velocity has it (or is not known)")
             if self.gravity[c] != 0.0:
                 reasons.append("gravity has it")
             if driven:
-                reasons.append(f"walls {', '.join(driven)} move along it")
+                reasons.append(f"moving walls drive it ({', '.join(driven)})")
             components.append(bool(reasons))
             name = f"component v{'xyz'[c]}"
             why[name] = ("evolved: " + "; ".join(reasons) if reasons else
