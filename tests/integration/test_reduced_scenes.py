@@ -102,3 +102,14 @@ def test_explain_prints_terms_and_runs_nothing(tmp_path, capsys):
     assert "component vz  not evolved" in text
     assert "trackers" in text and "output:" in text
     assert not out.exists()
+
+
+def test_default_powder_scene_is_bit_identical_to_the_full_kernel():
+    """paper-box drops nothing: its compiled variant reproduces the full kernel's run
+    bit for bit."""
+    over = ["grid.cells=[3,8,4]", "run.t_end=0.00275", "run.save_every=0.00275",
+            "diagnostics.progress=false"]
+    runs = [Simulation(load_scene("paper-box", over + [f"model.specialise={s}"]),
+                       progress=False).run().state.data for s in ("true", "false")]
+    assert np.abs(runs[1][1:]).max() > 1e-4  # the walls have set the powder moving
+    np.testing.assert_array_equal(runs[0], runs[1])
