@@ -254,6 +254,13 @@ class PowderFlowPDE(PDEBase):
         dx, gravity, mat, kind, par = self.kernel_args(grid)
         return dx, mat, kind, par
 
+    def pressure_stiffness(self, eps: np.ndarray) -> np.ndarray:
+        """dP/deps (Pa) of the material at the volume fractions ``eps``."""
+        m = self.material
+        if m.kind == "powder":
+            return dpressure_deps_np(eps, m.Fr, m.eps_min, m.eps_max, m.eta, m.p, m.delta)
+        return np.full_like(eps, m.rho_s * m.sound_speed**2 / m.eps0)
+
     def stability_limits(self, state: FieldCollection, t: float = 0.0) -> dict[str, float]:
         """Explicit step limits (s): advective, acoustic and viscous.
 
@@ -271,10 +278,7 @@ class PowderFlowPDE(PDEBase):
         v = state.data[1:]
         adv_rate = np.max(sum(np.abs(v[a]) * inv_dx[a] for a in range(3)))
         m = self.material
-        if m.kind == "powder":
-            dp = dpressure_deps_np(eps, m.Fr, m.eps_min, m.eps_max, m.eta, m.p, m.delta)
-        else:
-            dp = np.full_like(eps, m.rho_s * m.sound_speed**2 / m.eps0)
+        dp = self.pressure_stiffness(eps)
         c = np.sqrt(np.maximum(dp, 0.0) / m.rho_s)
         ac_rate = np.max(c * math.sqrt(inv2) + sum(np.abs(v[a]) * inv_dx[a] for a in range(3)))
         # viscous: largest (kap + 4/3 mu)/rho over faces

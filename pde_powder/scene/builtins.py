@@ -47,8 +47,9 @@ _SCENES: dict[str, dict] = {
             "T = 1.76 s; x = 0, x = W and the floor z = 0 are no-slip, the top z = H is a flat, "
             "shear-free free surface. Starts at rest from the hydrostatic eps profile and runs "
             "two periods with the paper's uncapped viscosity, stepped by the semi-implicit "
-            "stepper (implicit viscous stress and pressure, adaptive step: the explicit "
-            "viscous step limit is about 2e-8 s on this grid, its steps are 1e-4 to 1e-2 s)."
+            "stepper (implicit viscous stress, adaptive step bound by the acoustic limit: the "
+            "explicit viscous step limit is about 2e-8 s on this grid, its steps are about "
+            "1e-4 to 7e-4 s)."
         ),
         "gravity": [0.0, 0.0, -9.81],
         "box": {"size": [W, L, H]},

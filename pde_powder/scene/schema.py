@@ -228,7 +228,7 @@ class Run:
     picard_tol: float = 1e-3
     picard_max: int = 30
     linear_rtol: float = 1e-8
-    pressure: str = "implicit"
+    pressure: str = "explicit"
     preconditioner: str = "jacobi"
     dt_max: float | None = None
     dt_min: float = 1e-9

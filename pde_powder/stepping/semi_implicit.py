@@ -77,7 +77,7 @@ class SemiImplicitSolver(SolverBase):
 
     def __init__(self, pde, *, backend: str = "numpy", picard_tol: float = 1e-3,
                  picard_max: int = 30, linear_rtol: float = 1e-8, max_halvings: int = 4,
-                 anderson: int = 4, implicit_pressure: bool = True,
+                 anderson: int = 4, implicit_pressure: bool = False,
                  preconditioner: str = "amg", rebuild_iters: int = 25,
                  adaptive: bool = False, tolerance: float = 1e-3, cfl: float = 0.5,
                  v_ref: float = 0.0, dt_max: float = math.inf, dt_min: float = 1e-9,
@@ -341,8 +341,15 @@ class SemiImplicitSolver(SolverBase):
         factor = 2.0 if err == 0 else min(2.0, max(0.2, 0.9 * math.sqrt(self.tolerance / err)))
         if stats["picard_last"] > self.picard_max // 2:
             factor = min(factor, 0.7)
-        adv = float(np.max(sum(np.abs(new[1 + a]) * inv_dx[a] for a in range(3))))
+        adv_rate = sum(np.abs(new[1 + a]) * inv_dx[a] for a in range(3))
+        adv = float(np.max(adv_rate))
         h_cfl = self.cfl / adv if adv > 0 else math.inf
+        if not self.implicit_pressure:
+            # forward-backward pressure: stable up to twice the acoustic limit
+            c = np.sqrt(np.maximum(self.pde.pressure_stiffness(new[0]), 0.0) / self.pde.mat[K.MAT_RHO_S])
+            ac = float(np.max(c * math.sqrt(float(np.sum(inv_dx**2))) + adv_rate))
+            if ac > 0:
+                h_cfl = min(h_cfl, 2.0 * self.cfl / ac)
         if bad_eps or err > self.tolerance or h > 1.5 * h_cfl:
             return False, min(h * min(factor, 0.5 if bad_eps else 1.0), h_cfl), err
         ctl["rate_prev"] = rate

@@ -139,6 +139,7 @@ def test_implicit_pressure_settles_the_uncapped_column_at_five_times_the_acousti
     scene = load_scene("paper-box", COLUMN + [
         "grid.cells=[1,1,10]", "material={kind=\"powder\",mu_cap=100.0}", "initial.kind=\"uniform\"",
         "initial.eps=0.55", "run.t_end=0.8", "run.save_every=0.2", SEMI, "run.dt=0.01",
+        "run.pressure=\"implicit\"",
         TRACKERS])
     sim = Simulation(scene, progress=False)
     assert sim.dt > 5 * sim.limits["acoustic"] and sim.dt > 100 * sim.limits["viscous"]
@@ -175,7 +176,9 @@ def test_implicit_pressure_is_stable_where_explicit_pressure_is_not():
     dt = 4 * probe.limits["acoustic"]
     dt = 0.055 / math.ceil(0.055 / dt)  # whole steps per save interval
     assert dt > 3 * probe.limits["acoustic"]
-    res = Simulation(load_scene("glycerin-box", base + [f"run.dt={dt!r}"]), progress=False).run()
+    res = Simulation(load_scene("glycerin-box", base + [f"run.dt={dt!r}",
+                                                        "run.pressure=\"implicit\""]),
+                     progress=False).run()
     assert float(np.abs(res.state.data[1:]).max()) < 1.01 * V0
     assert abs(res.trackers["mass_drift"].values[-1]) < 1e-12
     explicit = Simulation(load_scene("glycerin-box", base + [f"run.dt={dt!r}",
