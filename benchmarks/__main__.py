@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import importlib
 
-BENCHMARKS = ("stepper_comparison", "throughput", "scaling")
+BENCHMARKS = ("stepper_comparison", "throughput", "scaling", "stability", "wellposedness",
+              "work_precision", "openfoam_peer")
 
 
 def main(argv=None) -> int:
