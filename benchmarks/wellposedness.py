@@ -64,11 +64,11 @@ NOISE = 1e-6
 BASES = {"isochoric": 0.0, "dilating": +DIV_RATE, "compacting": -DIV_RATE}
 SPECTRUM_N = (6, 12, 24, 48, 96)
 SPECTRUM_N_TINY = (6, 12)
-RUN_DT_FRACTIONS = (0.5, 0.25, 4.0)
+RUN_DT_FRACTIONS = (0.5, 0.25, 6.0)
 DT_CHECK_N = 6
 DT_CHECK_N_TINY = 6
-T_END = 1e-4          #: s, run length (fit over the second half)
-T_END_TINY = 1e-4
+T_END = 4e-4          #: s, run length (fit over the second half)
+T_END_TINY = 2e-4
 N_SAMPLES = 20
 SIGMA_ZERO = 1e-6     #: 1/s; |Re(lambda)| below this is round-off of a neutral mode
 
@@ -139,8 +139,9 @@ def perturbation_amplitude(d: np.ndarray, n: int) -> np.ndarray:
 
 
 def growth_rate(times: np.ndarray, amp: np.ndarray) -> float:
-    """Least-squares slope of ln(amp) over the second half of the samples (1/s)."""
-    sel = times >= 0.5 * times[-1] - 1e-15
+    """Least-squares slope of ln(amp) over the second half of the samples (1/s), chosen
+    by index: a time threshold would move a sample in or out of the window with dt."""
+    sel = slice(len(times) // 2, None)
     return float(np.polyfit(times[sel], np.log(amp[sel]), 1)[0])
 
 
@@ -155,14 +156,15 @@ def measure(n: int, div_rate: float, dt_fraction: float, t_end: float) -> dict:
         return {"n": n, "dx": BOX / n, "dt": dt, "dt_over_viscous": dt_fraction,
                 "viscous_limit": lim, "t_end": t_end, "sigma": math.inf,
                 "amplification": math.inf, "times": [], "amplitude": [], "wall_s": math.nan,
-                "finite": False, "blew_up": str(exc)[:120]}
+                "finite": False, "base_drift": math.inf, "blew_up": str(exc)[:120]}
     amp = perturbation_amplitude(a - b, n)
     sigma = growth_rate(t, amp)
     return {"n": n, "dx": BOX / n, "dt": dt, "dt_over_viscous": dt_fraction,
             "viscous_limit": lim, "t_end": t_end, "sigma": sigma,
             "amplification": float(amp[-1] / amp[0]), "times": t.tolist(),
             "amplitude": amp.tolist(), "wall_s": wall_a + wall_b,
-            "finite": bool(np.all(np.isfinite(a)))}
+            "finite": bool(np.all(np.isfinite(a))),
+            "base_drift": float(np.max(np.abs(b[-1, 1:] - b[0, 1:]))) / U}
 
 
 def spectrum(n: int, div_rate: float, h: float = 1e-6) -> dict:
@@ -276,6 +278,9 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
             res["runs"].append(r)
         res["sigma_max_semi_discrete_at_dt_check_n"] = max(
             float(v[0].real.max()) for v in spec_dt.values())
+        lam_min = min(float(v[0].real.min()) for v in spec_dt.values())
+        # RK4 reaches |z| = 2.785 on the negative real axis (the stiff modes are real)
+        res["rk4_limit_from_spectrum_over_viscous"] = 2.785 / abs(lam_min) / lim
         results["bases"][base] = res
     results["total_s"] = time.perf_counter() - t0
     print_table(results)
@@ -308,6 +313,9 @@ def print_table(results: dict) -> None:
                   f"{r['sigma']:11.4g} {r['sigma_predicted_rk4']:11.4g} "
                   f"{r['amplification']:10.4g} {r['wall_s']:7.2f}")
     print("sigma_pred: max ln|R_RK4(lambda dt)|/dt over the spectrum (all modes, incl. k = 0)")
+    for base, res in results["bases"].items():
+        print(f"{base}: RK4 limit from the spectrum = "
+              f"{res['rk4_limit_from_spectrum_over_viscous']:.3g} x predicted viscous limit")
 
 
 def plot(results: dict, path: Path) -> None:
@@ -325,7 +333,7 @@ def plot(results: dict, path: Path) -> None:
         for r in res["runs"]:
             if not r["amplitude"]:
                 continue
-            ls = {0.5: "-", 0.25: ":", 4.0: "--"}.get(r["dt_over_viscous"], "-.")
+            ls = {0.5: "-", 0.25: ":", 6.0: "--"}.get(r["dt_over_viscous"], "-.")
             amp = np.array(r["amplitude"])
             axes[1].semilogy(np.array(r["times"]) * 1e3, amp / amp[0], ls, color=f"C{i}",
                              label=f"{base} dt/visc={r['dt_over_viscous']:g}")

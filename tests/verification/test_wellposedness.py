@@ -3,14 +3,15 @@
 
 What is checked, and why these checks are cheap and robust:
 
-1. Physical versus numerical growth in time-stepping runs (n = 6, 1e-4 s, RK4): the
+1. Physical versus numerical growth in time-stepping runs (n = 6, 4e-4 s, RK4): the
    growth rate of the high-wavenumber perturbation does not change when dt is halved
    (0.5 -> 0.25 of the viscous limit). Tolerance 2 % of |sigma| (+ 1 /s): RK4's error in
    a rate sigma is O((lambda dt)^4) for the resolved modes, and the two runs start from
    the same seeded noise, so any change beyond round-off would be a dt-dependent
    (numerical) growth. Far beyond the limit (4x, past RK4's real-axis bound for the
    stiffest mode of this grid, which the spectrum gives) the same run must blow up or grow
-   orders of magnitude faster: that growth is numerical.
+   jump orders of magnitude (x100 is used; measured x2500) instead: that growth is
+   numerical.
 2. Grid dependence from the semi-discrete spectrum (frozen base, no dt at all): the
    largest growth rate of interior modes in isochoric shear rises with resolution
    (n = 12 -> 24) -- the ill-posedness of spec section 6 -- and at n = 24 it is ordered
@@ -29,7 +30,7 @@ import pytest
 from benchmarks import wellposedness as WP
 
 N_RUN = 6
-T_END = 1e-4
+T_END = 4e-4
 
 
 @pytest.fixture(scope="module")
@@ -49,11 +50,14 @@ def test_far_beyond_the_limit_growth_is_numerical(runs):
     lim = WP.viscous_limit(N_RUN, 0.0)
     # RK4 is unstable on the negative real axis beyond |z| = 2.785
     frac = 1.5 * 2.785 / (abs(lam_min) * lim)
-    try:
-        r = WP.measure(N_RUN, 0.0, frac, T_END)
-    except Exception:       # the instability guard stopped the run: numerical blow-up
-        return
-    assert (not r["finite"]) or r["sigma"] > abs(runs[0.5]["sigma"]) + 1e3, r["sigma"]
+    r = WP.measure(N_RUN, 0.0, frac, T_END)
+    assert runs[0.5]["base_drift"] == 0.0     # the isochoric base is an exact steady state
+    # numerical growth: blow-up (guard), or a jump of the perturbation by orders of
+    # magnitude within a few steps (|R(lambda dt)| > 1 per step on the stiff modes), which
+    # the frictional viscosity mu ~ 1/q then saturates into a finite, wrong state (so the
+    # late-time slope alone would not show it; measured: x6.6 stable, x1.6e4 at 3x)
+    amp_ok = runs[0.5]["amplification"]
+    assert (not r["finite"]) or r["amplification"] > 100 * amp_ok, (r["amplification"], amp_ok)
 
 
 def test_spectrum_grid_dependence_and_ordering():
