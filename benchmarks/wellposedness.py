@@ -1,6 +1,6 @@
 """Well-posedness stress test (spec section 6): growth rate of small perturbations of a
-steadily sheared, uncapped powder versus resolution (at fixed dt / dt_limit) and versus
-dt (at fixed resolution), for an isochoric, a dilating and a compacting base state.
+steadily sheared, uncapped powder versus resolution (from the semi-discrete spectrum,
+which has no dt) and versus dt (RK4 runs at fixed resolution and fixed dt / dt_limit), for an isochoric, a dilating and a compacting base state.
 
 Set-up (:func:`make_scene`): a 2D x-y box of side ``L = 2 cm``, periodic in x (and in z,
 one cell), walls y = 0 and y = L moving at +U and -U (``waveform = "constant"``,
@@ -18,23 +18,32 @@ The initial velocity is the steady base flow ``v_x = U (1 - 2 y / L)`` plus
   cancel in the perturbation (below), but they make the dilating / compacting base only
   approximately uniform.
 
-The perturbation: a seeded noise of relative size 1e-6 on eps, v_x and v_y. Each case is
-run twice with the same fixed step, with and without the noise, and the difference is
-the (linear) perturbation. Its amplitude ``A(t)`` is the l2 norm of (delta eps,
-delta v / U) over the x-Fourier modes with ``|k_x| >= n/4`` (the high-wavenumber half;
-the mean-in-x mode is excluded: there the eps noise drives a secular, linear-in-time
-change of v_x because the rate-independent shear stress does not resist a change of the
-shear rate). The growth rate ``sigma`` (1/s) is the least-squares slope of ``ln A`` over
-the second half of the run (the first half holds the fast acoustic/plastic transient).
+Two measurements:
 
-Runs use the RK4 stepper at ``DT_FRACTION`` times the forward-Euler viscous limit of the
-base state (``PowderFlowPDE.stability_limits``; RK4 is stable to 1.39 times it), for
-``n x n`` grids with n in ``RESOLUTIONS``; at n = ``DT_CHECK_N`` also at half that step.
+1. Semi-discrete spectrum (:func:`spectrum`, no time step at all): the compiled rate
+   linearised about the base state at t = 0 (frozen coefficients), split into one block per
+   x-wavenumber; ``sigma_max`` = the largest Re(lambda) over k >= 1, also restricted to
+   interior modes (at least half of the eigenvector's energy in the middle half of the box;
+   the wall modes see the non-uniform start-up base of the dilating / compacting cases),
+   for n x n grids with n in ``SPECTRUM_N``. Growth that rises with n here is spatial
+   ("physical", of the discretised model) by construction.
+2. Time-stepping runs (:func:`measure`) at n = ``DT_CHECK_N`` with RK4 at
+   ``RUN_DT_FRACTIONS`` times the forward-Euler viscous limit of the base state
+   (``PowderFlowPDE.stability_limits``): a seeded noise of relative size 1e-6 on eps, v_x
+   and v_y; each case run with and without the noise at the same fixed step, the
+   difference is the (linear) perturbation. Its amplitude ``A(t)`` is the l2 norm of
+   (delta eps, delta v / U) over the x-Fourier modes with ``|k_x| >= n/4`` (the mean-in-x
+   mode is excluded: there the eps noise drives a secular, linear-in-time change of v_x
+   because the rate-independent shear stress does not resist a change of the shear rate).
+   ``sigma`` (1/s) is the least-squares slope of ``ln A`` over the second half of the
+   samples; ``sigma_predicted_rk4`` is ``max ln|R_RK4(lambda dt)| / dt`` over the
+   spectrum, and ``base_drift`` how far the unperturbed run left its initial state.
 
-Reading the result: physical (ill-posed) growth is grid-dependent and dt-independent
-(sigma rises with n, unchanged when dt halves); numerical growth depends on dt and the
-stepper. The spec expects sigma_max to rise x1.6-1.8 per doubling (isochoric), ~x2
-(dilating) and to stay bounded (compacting).
+Reading the result: physical (ill-posed) growth is grid-dependent and dt-independent;
+numerical growth depends on dt and the stepper. The spec expects sigma_max to rise
+x1.6-1.8 per doubling (isochoric), ~x2 (dilating) and to stay bounded (compacting).
+Physical rates of 1-100 /s are out of reach of explicit runs here (windows of 0.01-1 s at
+steps of 1e-7 s and below), hence the spectrum.
 
 Writes ``wellposedness.json`` and ``wellposedness.png`` into ``out_dir``, prints a table.
 """
