@@ -59,10 +59,14 @@ from pde_powder.simulation import Simulation
 
 _CROSS = ['walls.x_lo={kind="periodic"}', 'walls.x_hi={kind="periodic"}']
 
+#: the paper box with the capped material and RK4 (its default, the uncapped semi-implicit
+#: run, always uses the full kernel and refuses the Stokes / frozen-eps options)
+_EXPLICIT = ('material={kind="powder",mu_cap=100.0}', 'run.stepper="runge-kutta"',
+             "run.adaptive=false")
 #: case -> (scene, overrides, tiny overrides, variants: label -> extra overrides)
 CASES: dict[str, dict] = {
     "paper-box": {
-        "scene": "paper-box", "overrides": [], "tiny": ["grid.cells=[3,8,4]"],
+        "scene": "paper-box", "overrides": list(_EXPLICIT), "tiny": ["grid.cells=[3,8,4]"],
         "variants": {"all terms": [], "no gravity": ["gravity=[0.0,0.0,0.0]",
                                                      'initial={kind="uniform"}'],
                      "stokes (no advection)": ["model.inertia=false"],
@@ -73,7 +77,7 @@ CASES: dict[str, dict] = {
         "variants": {"newtonian, no gravity": []},
     },
     "cross-section": {
-        "scene": "paper-box", "overrides": ["grid.cells=[1,40,9]", *_CROSS],
+        "scene": "paper-box", "overrides": [*_EXPLICIT, "grid.cells=[1,40,9]", *_CROSS],
         "tiny": ["grid.cells=[1,8,4]"],
         "variants": {"2D y-z": []},
     },
@@ -87,7 +91,7 @@ CASES: dict[str, dict] = {
     },
 }
 
-STARTUP_CASES = {"plates": [], "paper-box": []}
+STARTUP_CASES = {"plates": [], "paper-box": list(_EXPLICIT)}
 STARTUP_TINY = {"plates": ["grid.cells=[1,32,1]"]}
 
 _STARTUP_CHILD = """
