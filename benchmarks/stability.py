@@ -81,8 +81,11 @@ def make_scene(case: str, grid, t_end: float, stepper: str, dt: float | None = N
         common.append(f"run.dt={float(dt)!r}")
     if case == "powder-uncapped":
         return WP.make_scene(grid, t_end, dt, stepper)
-    name = "glycerin-box" if case == "glycerin" else "paper-box"
-    return load_scene(name, [f"grid.cells={_fmt(grid)}", *common])
+    if case == "glycerin":
+        return load_scene("glycerin-box", [f"grid.cells={_fmt(grid)}", *common])
+    # the capped powder (the paper box's default material is uncapped)
+    return load_scene("paper-box", [f"grid.cells={_fmt(grid)}",
+                                    'material={kind="powder",mu_cap=100.0}', *common])
 
 
 def new_sim(case: str, grid, t_end: float, stepper: str, dt=None) -> Simulation:

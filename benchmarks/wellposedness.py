@@ -92,6 +92,7 @@ def make_scene(n: int, t_end: float, dt: float | None = None, stepper: str = "ru
           f'walls.y_lo={{kind="moving",speed={U!r},direction=[1,0,0],waveform="constant"}}',
           f'walls.y_hi={{kind="moving",speed={-U!r},direction=[1,0,0],waveform="constant"}}',
           f"run.t_end={t_end!r}", f"run.save_every={t_end!r}", f'run.stepper="{stepper}"',
+          "run.adaptive=false",
           "diagnostics.progress=false", 'diagnostics.trackers=["instability_guard"]']
     if dt is not None:
         ov.append(f"run.dt={float(dt)!r}")

@@ -111,7 +111,9 @@ class StableStepTracker(DiagnosticTracker):
 
     def measure(self, field, t):
         limits = self.model.stability_limits(field, t)
-        solver_dt = self._info.get("solver", {}).get("dt")
+        solver = self._info.get("solver", {})
+        # adaptive semi-implicit runs: the last accepted step (info["dt"] is py-pde's tolerance)
+        solver_dt = solver.get("semi_implicit", {}).get("dt_last") or solver.get("dt")
         limits["solver_dt"] = float(solver_dt) if solver_dt is not None else math.nan
         return limits
 

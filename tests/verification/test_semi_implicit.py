@@ -199,7 +199,9 @@ def test_adaptive_steps_land_on_the_stored_times_and_tighter_tolerance_is_more_a
     h_box = None
     errors, spans = [], []
     for tol in (1e-2, 1e-3):
+        # implicit pressure: exact here (1D shear, div v = 0) and no acoustic cap on the step
         scene = load_scene("plates", ["grid.cells=[1,112,1]", SEMI, "run.adaptive=true",
+                                      "run.pressure=\"implicit\"",
                                       f"run.tolerance={tol!r}", f"run.t_end={T!r}"])
         sim = Simulation(scene, progress=False)
         storage = pde.MemoryStorage()
