@@ -240,7 +240,12 @@ class Simulation:
         solver_failure = None
         final = None
         try:
-            final = controller.run(state, dt=self.dt)
+            dt_first = self.dt
+            if run.adaptive and self.stepper.name == "semi-implicit":
+                # py-pde fires trackers within half of this first step of their times; the
+                # controller lands on them exactly and grows the step from here
+                dt_first = min(self.dt, 1e-3 * interval)
+            final = controller.run(state, dt=dt_first)
         except ConvergenceError as exc:
             # the semi-implicit stepper gave up (Picard/GMRES/step control): an unstable run
             solver_failure = f"the stepper failed to converge: {exc}"

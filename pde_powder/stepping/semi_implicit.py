@@ -307,11 +307,9 @@ class SemiImplicitSolver(SolverBase):
                 state_data, self.info["post_step_data"] = post_step_hook(
                     state_data, t, self.info["post_step_data"])
                 self.info["steps"] += 1
-            # py-pde derives its tracker tolerance (half of info["dt"]) from this value; our
-            # steps land exactly on the tracker times, so a tiny tolerance is right (a step
-            # size there would let trackers fire up to half a step early)
+            # info["dt"] keeps the first step: py-pde derives its tracker tolerance (half of
+            # it) from this value, and our steps land exactly on the tracker times
             stats["dt_next"] = ctl["dt"]
-            self.info["dt"] = dt_min
             return t
 
         return adaptive_stepper
