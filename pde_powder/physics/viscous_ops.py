@@ -185,22 +185,6 @@ def face_arrays(shape) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             np.empty((2, n0, n1, n2 + 1)))
 
 
-def jacobi_diagonal(eps, dx, vx, vy, vz, scale):
-    """Approximate diagonal (3, nx, ny, nz) of eps v - scale * f(v) (interior stencil):
-    the cell's own weight in the normal differences of its six faces."""
-    diag = np.empty((3,) + eps.shape)
-    faces = (vx, vy, vz)
-    for c in range(3):
-        acc = np.zeros(eps.shape)
-        for a in range(3):
-            mu, kap = faces[a]
-            w = mu + (kap + mu / 3.0 if a == c else 0.0)  # (4/3 mu + kap) for a == c
-            acc += (np.take(w, range(0, w.shape[a] - 1), axis=a)
-                    + np.take(w, range(1, w.shape[a]), axis=a)) / dx[a] ** 2
-        diag[c] = eps + scale * acc
-    return diag
-
-
 def homogeneous_bc_par(bc_par: np.ndarray) -> np.ndarray:
     """The same boundaries with every wall at rest (the linear part of f)."""
     par = bc_par.copy()
@@ -209,4 +193,4 @@ def homogeneous_bc_par(bc_par: np.ndarray) -> np.ndarray:
 
 
 __all__ = ["BC_PERIODIC", "add_pressure_stiffness", "face_arrays", "face_viscosities", "homogeneous_bc_par",
-           "jacobi_diagonal", "viscous_force"]
+           "viscous_force"]

@@ -124,6 +124,7 @@ class SemiImplicitSolver(SolverBase):
         n = 3 * int(np.prod(shape))
         faces = V.face_arrays(shape)
         zeros = np.zeros((3,) + shape)
+        trial = np.empty((4,) + shape)  # (eps^n, velocity iterate), reused by every step
         stats = {"steps": 0, "picard_last": 0, "picard_max": 0, "picard_total": 0,
                  "gmres_total": 0, "picard_change": 0.0}
         self.info["semi_implicit"] = stats
@@ -169,7 +170,6 @@ class SemiImplicitSolver(SolverBase):
             t1 = t + 0.5 * dt
             rhs0 = eps0 * (v0 + dt * a_exp)
             x = v0.copy()  # iterate whose viscosities are used
-            trial = np.empty_like(state_data)
             trial[0] = eps0
             change = np.inf
             last_count = 0
@@ -231,7 +231,6 @@ class SemiImplicitSolver(SolverBase):
         def finish(state_data, eps0, v, t, dt, it, change, gmres_start):
             """Continuity with the new velocity, and the step's statistics."""
             t1 = t + 0.5 * dt
-            trial = np.empty_like(state_data)
             trial[0] = eps0
             trial[1:] = v
             r_mass = K.evolution_rate(trial, t1, dx, g, mat_exp, kind, par)[0]
