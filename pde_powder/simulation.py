@@ -228,6 +228,7 @@ class Simulation:
                              picard_tol=run.picard_tol, picard_max=run.picard_max,
                              linear_rtol=run.linear_rtol,
                              implicit_pressure=run.pressure == "implicit",
+                             pressure_theta=run.pressure_theta,
                              preconditioner=run.preconditioner, cfl=run.cfl,
                              v_ref=self.scene.reference_speed,
                              dt_max=run.dt_max if run.dt_max is not None else run.save_every,

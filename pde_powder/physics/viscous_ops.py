@@ -21,24 +21,12 @@ import numpy as np
 
 from .fv_kernel import (
     BC_PERIODIC,
-    KIND_POWDER,
-    MAT_C,
-    MAT_DELTA,
-    MAT_EPS0,
-    MAT_EPS_MAX,
-    MAT_EPS_MIN,
-    MAT_ETA,
-    MAT_FR,
-    MAT_KIND,
-    MAT_P,
-    MAT_RHO_S,
     _cell_pressure,
     _face_gradient,
     _face_layout,
     _face_viscosity,
     fill_ghosts,
 )
-from .rheology import dpressure_deps, dpressure_deps_np
 
 
 @numba.njit(cache=True, parallel=True)
@@ -121,63 +109,6 @@ def viscous_force(v, t, dx, bc_kind, bc_par, vx, vy, vz):
     return out
 
 
-@numba.njit(inline="always", cache=True)
-def _cell_stiffness(eps, mat):
-    """dP/deps (Pa) of the material at volume fraction ``eps``."""
-    if mat[MAT_KIND] == KIND_POWDER:
-        return dpressure_deps(eps, mat[MAT_FR], mat[MAT_EPS_MIN], mat[MAT_EPS_MAX], mat[MAT_ETA],
-                              mat[MAT_P], mat[MAT_DELTA])
-    return mat[MAT_RHO_S] * mat[MAT_C] ** 2 / mat[MAT_EPS0]
-
-
-@numba.njit(cache=True)
-def add_pressure_stiffness(eps, dt, mat, bc_kind, bc_par, vx, vy, vz):
-    """Add the implicit-pressure bulk viscosity ``dt * eps_f * dP/deps_f`` (Pa s) to the
-    kap row of the face arrays (in place).
-
-    Linearising the pressure of the new step, ``P^{n+1} = P^n - dt P'(eps^n) eps^n div v``,
-    turns its implicit part into the bulk-viscous stress ``-dt eps P' (div v) I``: the
-    stepper treats the pressure implicitly by solving the viscous system with this extra
-    bulk viscosity (face means of the cell values, ghost cells as the kernel fills them).
-    """
-    n0, n1, n2 = eps.shape
-    pad = np.empty((4, n0 + 2, n1 + 2, n2 + 2))
-    pad[0, 1:-1, 1:-1, 1:-1] = eps
-    pad[1:] = 0.0
-    fill_ghosts(pad, 0.0, bc_kind, bc_par)
-    e = pad[0]
-    k = np.empty_like(e)
-    for i in range(n0 + 2):
-        for j in range(n1 + 2):
-            for m in range(n2 + 2):
-                k[i, j, m] = dt * e[i, j, m] * _cell_stiffness(e[i, j, m], mat)
-    vx[1] += 0.5 * (k[:-1, 1:-1, 1:-1] + k[1:, 1:-1, 1:-1])
-    vy[1] += 0.5 * (k[1:-1, :-1, 1:-1] + k[1:-1, 1:, 1:-1])
-    vz[1] += 0.5 * (k[1:-1, 1:-1, :-1] + k[1:-1, 1:-1, 1:])
-
-
-def pressure_stiffness_np(eps, dt, mat, bc_kind):
-    """Numpy twin of :func:`add_pressure_stiffness`: the three face arrays (shapes of
-    ``face_arrays``' rows) of ``dt * eps_f * P'_f`` (Pa s); the ghost eps equals the
-    neighbouring interior eps on non-periodic sides and wraps on periodic ones."""
-    e = np.asarray(eps, dtype=float)
-    if mat[MAT_KIND] == KIND_POWDER:
-        dp = dpressure_deps_np(e, mat[MAT_FR], mat[MAT_EPS_MIN], mat[MAT_EPS_MAX], mat[MAT_ETA],
-                               mat[MAT_P], mat[MAT_DELTA])
-    else:
-        dp = np.full_like(e, mat[MAT_RHO_S] * mat[MAT_C] ** 2 / mat[MAT_EPS0])
-    k = dt * e * dp
-    out = []
-    for a in range(3):
-        ends = [-1, 0] if bc_kind[2 * a] == BC_PERIODIC else [0, -1]
-        padded = np.concatenate([np.take(k, [ends[0]], axis=a), k, np.take(k, [ends[1]], axis=a)],
-                                axis=a)
-        lo = np.take(padded, range(0, k.shape[a] + 1), axis=a)
-        hi = np.take(padded, range(1, k.shape[a] + 2), axis=a)
-        out.append(0.5 * (lo + hi))
-    return out
-
-
 def face_arrays(shape) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Empty (mu, kap) face arrays for a grid of ``shape`` (nx, ny, nz)."""
     n0, n1, n2 = shape
@@ -192,5 +123,5 @@ def homogeneous_bc_par(bc_par: np.ndarray) -> np.ndarray:
     return par
 
 
-__all__ = ["BC_PERIODIC", "add_pressure_stiffness", "face_arrays", "face_viscosities", "homogeneous_bc_par",
+__all__ = ["BC_PERIODIC", "face_arrays", "face_viscosities", "homogeneous_bc_par",
            "viscous_force"]

@@ -214,7 +214,9 @@ class Run:
     Picard iterations), picard_max (iterations before the step is halved),
     linear_rtol (relative residual of each GMRES solve), pressure ("implicit":
     linearised pressure in the implicit solve, the step is bound by advection only;
-    "explicit": bound by the acoustic limit), preconditioner ("jacobi" | "amg") and,
+    "explicit": bound by the acoustic limit), pressure_theta (implicit weight theta in
+    [0.5, 1] of the new pressure: 1 = backward Euler, damps acoustic waves; 0.5 = Crank-
+    Nicolson, keeps them), preconditioner ("jacobi" | "amg") and,
     with adaptive = true, tolerance (local error of a step relative to the wall speed),
     cfl (target Courant number of the actual velocity), dt_max and dt_min (s)."""
 
@@ -229,6 +231,7 @@ class Run:
     picard_max: int = 30
     linear_rtol: float = 1e-8
     pressure: str = "explicit"
+    pressure_theta: float = 0.5
     preconditioner: str = "jacobi"
     dt_max: float | None = None
     dt_min: float = 1e-9
@@ -579,6 +582,8 @@ def _run(value: Any) -> Run:
         picard_max=_picard_max(t.get("picard_max", d.picard_max)),
         linear_rtol=_in_range("run.linear_rtol", t.get("linear_rtol", d.linear_rtol), 0.0, 1.0),
         pressure=_choice("run.pressure", t.get("pressure", d.pressure), PRESSURE_TREATMENTS),
+        pressure_theta=_in_range("run.pressure_theta", t.get("pressure_theta", d.pressure_theta),
+                                 0.5, 1.0, lo_closed=True, hi_closed=True),
         preconditioner=_choice("run.preconditioner", t.get("preconditioner", d.preconditioner),
                                PRECONDITIONER_NAMES),
         dt_max=None if t.get("dt_max") is None else _positive("run.dt_max", t["dt_max"], "s"),

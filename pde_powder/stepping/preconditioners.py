@@ -1,8 +1,9 @@
 """Preconditioners for the implicit momentum system of the semi-implicit stepper.
 
 The system is ``eps x - s f(x) = b`` (``s = dt / rho_s``) with the frozen-viscosity force
-``f`` of :mod:`pde_powder.physics.viscous_ops` (implicit pressure included as a bulk
-viscosity). Two preconditioners, registered by name in :data:`PRECONDITIONERS`:
+``f`` of :mod:`pde_powder.physics.viscous_ops`; with the implicit pressure the grad-div
+term of :mod:`pde_powder.physics.pressure_ops` joins it, and its component-on-component
+blocks are added to the compact operators below (``extra``). Two preconditioners, registered by name in :data:`PRECONDITIONERS`:
 
 - ``jacobi``: the diagonal of the compact part of the operator;
 - ``amg``: algebraic multigrid (pyamg, classical Ruge-Stueben) on the *compact part*:
@@ -106,7 +107,10 @@ class Preconditioner:
         self.n_cells = int(np.prod(shape))
         self.setups = 0
 
-    def update(self, eps, faces, scale) -> None:  # pragma: no cover - interface
+    def update(self, eps, faces, scale, extra=None) -> None:  # pragma: no cover - interface
+        """Rebuild for the face viscosities ``faces`` (Pa s) and ``scale = dt/rho_s``;
+        ``extra``: optional per-component sparse matrices added to the compact operators
+        (the implicit pressure's component-on-component blocks)."""
         raise NotImplementedError
 
     def apply(self, r: np.ndarray) -> np.ndarray:  # pragma: no cover - interface
@@ -148,8 +152,11 @@ class JacobiPreconditioner(Preconditioner):
 
     name = "jacobi"
 
-    def update(self, eps, faces, scale) -> None:
-        self.inv_diag = 1.0 / compact_diagonal(eps, self.dx, faces, scale, self.bc_kind).ravel()
+    def update(self, eps, faces, scale, extra=None) -> None:
+        diag = compact_diagonal(eps, self.dx, faces, scale, self.bc_kind)
+        if extra is not None:
+            diag += np.stack([m.diagonal().reshape(eps.shape) for m in extra])
+        self.inv_diag = 1.0 / diag.ravel()
         self.setups += 1
 
     def apply(self, r):
@@ -161,10 +168,12 @@ class AMGPreconditioner(Preconditioner):
 
     name = "amg"
 
-    def update(self, eps, faces, scale) -> None:
+    def update(self, eps, faces, scale, extra=None) -> None:
         import pyamg
 
         mats = compact_matrices(eps, self.dx, faces, scale, self.bc_kind)
+        if extra is not None:
+            mats = [(m + e).tocsr() for m, e in zip(mats, extra)]
         self.solvers = [pyamg.ruge_stuben_solver(m, max_coarse=200) for m in mats]
         self.cycles = [ml.aspreconditioner(cycle="V") for ml in self.solvers]
         self.setups += 1

@@ -34,6 +34,7 @@ from scipy.sparse.linalg import LinearOperator, gmres
 
 from ..physics import fv_kernel as K
 from ..physics import viscous_ops as V
+from ..physics.pressure_ops import PressureOperators
 from .preconditioners import make_preconditioner
 
 
@@ -78,7 +79,7 @@ class SemiImplicitSolver(SolverBase):
     def __init__(self, pde, *, backend: str = "numpy", picard_tol: float = 1e-3,
                  picard_max: int = 30, linear_rtol: float = 1e-8, max_halvings: int = 4,
                  anderson: int = 4, implicit_pressure: bool = False,
-                 preconditioner: str = "amg", rebuild_iters: int = 25,
+                 pressure_theta: float = 0.5, preconditioner: str = "amg", rebuild_iters: int = 25,
                  adaptive: bool = False, tolerance: float = 1e-3, cfl: float = 0.5,
                  v_ref: float = 0.0, dt_max: float = math.inf, dt_min: float = 1e-9,
                  breakpoints: tuple = (), **kwargs):
@@ -91,6 +92,7 @@ class SemiImplicitSolver(SolverBase):
         self.dt_min = dt_min
         self.breakpoints = tuple(breakpoints)
         self.implicit_pressure = implicit_pressure
+        self.pressure_theta = pressure_theta
         self.preconditioner = preconditioner
         self.rebuild_iters = rebuild_iters
         self.picard_tol = picard_tol
@@ -136,6 +138,7 @@ class SemiImplicitSolver(SolverBase):
         anderson = self.anderson
         implicit_pressure = self.implicit_pressure
         precond = make_preconditioner(self.preconditioner, shape, dx, kind)
+        pops = PressureOperators(shape, dx, kind) if implicit_pressure else None
         rebuild_iters = self.rebuild_iters
         stats["retries"] = 0
         stats["precond_setups"] = 0
@@ -175,20 +178,34 @@ class SemiImplicitSolver(SolverBase):
             last_count = 0
             gmres_start = stats["gmres_total"]
             best = [np.inf, None]  # smallest Picard change seen and its iterate
+            grad_div, extra = None, None
+            if implicit_pressure:
+                # theta scheme on the acoustic pair: continuity moves eps with
+                # v^theta = (1-theta) v^n + theta v^{n+1}, the momentum sees
+                # P^n + theta P'(eps^{n+1} - eps^n) = P^n - theta dt P' D(v^theta), linearised
+                # through the kernel's own divergence D
+                theta = self.pressure_theta
+                stiff = self.pde.pressure_stiffness(eps0)
+                grad_div = pops.grad_div(eps0, stiff, theta * theta * dt * scale)
+                extra = [-b for b in grad_div.diagonal_blocks()]
+                if theta < 1.0:
+                    lagged = pops.grad_div(eps0, stiff, theta * (1.0 - theta) * dt * scale)
+                    rhs0 = rhs0 + lagged.apply(v0.ravel()).reshape(v0.shape)
             xs: list[np.ndarray] = []
             fs: list[np.ndarray] = []
             for it in range(1, picard_max + 1):
                 trial[1:] = x
                 V.face_viscosities(trial, t1, dx, mat, kind, par, *faces)
-                if implicit_pressure:
-                    V.add_pressure_stiffness(eps0, dt, mat, kind, par, *faces)
                 b = rhs0 + scale * V.viscous_force(zeros, t1, dx, kind, par, *faces)
                 if it == 1 or precond.name == "jacobi" or last_count > rebuild_iters:
-                    precond.update(eps0, faces, scale)
+                    precond.update(eps0, faces, scale, extra)
 
                 def matvec(y):
-                    y = y.reshape(x.shape)
-                    return (eps0 * y - scale * V.viscous_force(y, t1, dx, kind, par_h, *faces)).ravel()
+                    out = (eps0 * y.reshape(x.shape)
+                           - scale * V.viscous_force(y.reshape(x.shape), t1, dx, kind, par_h, *faces)).ravel()
+                    if grad_div is not None:
+                        out -= grad_div.apply(y)
+                    return out
 
                 count = [0]
 
@@ -232,7 +249,10 @@ class SemiImplicitSolver(SolverBase):
             """Continuity with the new velocity, and the step's statistics."""
             t1 = t + 0.5 * dt
             trial[0] = eps0
-            trial[1:] = v
+            if implicit_pressure:
+                trial[1:] = (1.0 - self.pressure_theta) * state_data[1:] + self.pressure_theta * v
+            else:  # forward-backward: continuity with the new velocity
+                trial[1:] = v
             r_mass = K.evolution_rate(trial, t1, dx, g, mat_exp, kind, par)[0]
             state_data[0] = eps0 + dt * r_mass
             state_data[1:] = v

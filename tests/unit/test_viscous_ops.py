@@ -67,25 +67,6 @@ def test_anderson_update_solves_a_linear_fixed_point_exactly():
     assert np.abs(y - exact).max() > 1e-2  # plain Picard is far from it
 
 
-@pytest.mark.parametrize("kind", [K.KIND_NEWTONIAN, K.KIND_POWDER])
-@pytest.mark.parametrize("bcs", BC_CASES)
-def test_pressure_stiffness_matches_numpy_twin(kind, bcs):
-    """The implicit-pressure bulk viscosity dt eps_f P'_f (Pa s) added to kap on every face."""
-    rng = np.random.default_rng(8)
-    state = _random_state(rng)
-    bc_kind, bc_par = _boundaries(bcs)
-    mat = _material(kind)
-    faces = V.face_arrays(state.shape[1:])
-    for f in faces:
-        f[...] = 0.0
-    V.add_pressure_stiffness(state[0], 2e-3, mat, bc_kind, bc_par, *faces)
-    ref = V.pressure_stiffness_np(state[0], 2e-3, mat, bc_kind)
-    for f, r in zip(faces, ref):
-        assert np.all(f[0] == 0.0)
-        np.testing.assert_allclose(f[1], r, rtol=1e-13)
-    assert max(float(r.max()) for r in ref) > 0
-
-
 def test_compact_preconditioner_matrix_is_the_operator_on_one_component_shear():
     """For v = (v_x(y, z), 0, 0) with a constant viscosity every cross term vanishes, so the
     compact matrix of the x component applied to v_x equals eps v - s f(v) of the full

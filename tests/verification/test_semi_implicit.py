@@ -219,3 +219,55 @@ def test_adaptive_steps_land_on_the_stored_times_and_tighter_tolerance_is_more_a
         spans.append(st["dt_max_used"] / st["dt_min_used"])
     assert errors[1] < 0.7 * errors[0], errors
     assert min(spans) > 3, spans
+
+
+@pytest.mark.parametrize("theta", [0.5, 0.75, 1.0])
+def test_implicit_pressure_acoustic_mode_follows_the_theta_method(theta):
+    """A standing acoustic wave in a periodic glycerin column at 3x the acoustic limit.
+
+    For eps = 1 + A cos(k z), v_z = B sin(k z) the kernel's divergence and pressure gradient
+    act on the mode with sigma = sin(k dz) / dz, so the linearised semi-discrete system is
+    A' = -sigma B, B' = (P'/rho_s) sigma A: an oscillator of frequency
+    omega_h = c sigma (c^2 = P'/rho_s for eps = 1). The implicit pressure is the theta
+    method on it, so the state after N steps is M^N (A, B) with
+    M = (I - theta dt L)^{-1} (I + (1 - theta) dt L) -- derived here, not taken from the code:
+    theta = 1/2 keeps the amplitude, theta = 1 damps it by (1 + (omega_h dt)^2)^(-N/2).
+    Tiny amplitude and viscosity make the nonlinear and viscous terms negligible."""
+    n, amp = 32, 1e-6
+    per = [f'walls.{s}={{kind="periodic"}}' for s in ("x_lo", "x_hi", "y_lo", "y_hi", "z_lo", "z_hi")]
+    scene = load_scene("glycerin-box", per + [
+        "grid.cells=[1,1,32]", "material.mu=1e-6", "run.t_end=0.06", "run.save_every=0.06",
+        SEMI, FIXED, 'run.pressure="implicit"', f"run.pressure_theta={theta}", "run.dt=1e-4",
+        'diagnostics.trackers=["mass_drift"]'])
+    probe = Simulation(scene, progress=False)
+    steps = math.ceil(0.06 / (3 * probe.limits["acoustic"]))
+    dt = 0.06 / steps
+    sim = Simulation(load_scene("glycerin-box", per + [
+        "grid.cells=[1,1,32]", "material.mu=1e-6", "run.t_end=0.06", "run.save_every=0.06",
+        SEMI, FIXED, 'run.pressure="implicit"', f"run.pressure_theta={theta}", f"run.dt={dt!r}",
+        'diagnostics.trackers=["mass_drift"]']), progress=False)
+    assert sim.dt > 2.5 * sim.limits["acoustic"]
+    z = sim.grid.axes_coords[2]
+    dz = sim.grid.discretization[2]
+    k = 2 * math.pi / scene.box.size[2]
+    sim.state0.data[0] = 1.0 + amp * np.cos(k * z)[None, None, :]
+    res = sim.run()
+    m = scene.material
+    c2 = m.sound_speed**2 / m.eps0  # P'/rho_s
+    sigma = math.sin(k * dz) / dz
+    L = np.array([[0.0, -sigma], [c2 * sigma, 0.0]])
+    M = np.linalg.solve(np.eye(2) - theta * dt * L, np.eye(2) + (1 - theta) * dt * L)
+    a_pred, b_pred = np.linalg.matrix_power(M, steps) @ np.array([amp, 0.0])
+    eps = res.state.data[0, 0, 0, :]
+    vz = res.state.data[3, 0, 0, :]
+    # project the final state on the mode
+    a_num = 2 * np.mean((eps - 1.0) * np.cos(k * z))
+    b_num = 2 * np.mean(vz * np.sin(k * z))
+    c = math.sqrt(c2)
+    size = math.hypot(a_pred, b_pred / c)  # energy-norm amplitude of the predicted mode
+    assert math.hypot(a_num - a_pred, (b_num - b_pred) / c) < 1e-3 * size, (a_num, a_pred, b_num, b_pred)
+    if theta == 0.5:
+        assert abs(size / amp - 1) < 1e-9  # neutral
+    else:
+        assert size / amp < 0.5  # damped
+    assert abs(res.trackers["mass_drift"].values[-1]) < 1e-12

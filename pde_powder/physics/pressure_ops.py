@@ -1,0 +1,127 @@
+"""The kernel's discrete divergence and pressure gradient as sparse matrices, for the
+consistent implicit pressure of the semi-implicit stepper.
+
+The fused kernel (:mod:`pde_powder.physics.fv_kernel`) updates eps with the divergence
+of the face mass fluxes and forces the momentum with the gradient of the face pressures:
+
+- ``D(v)``, cells -> cells: ``sum_a [m_a(i+1/2) - m_a(i-1/2)] / dx_a`` with the mass flux
+  ``m_a = eps_f * (v_a,L + v_a,R) / 2`` on interior and periodic faces and ``m_a = 0`` on
+  the non-periodic boundary faces (impermeable walls and free surfaces), so that the
+  continuity step is ``eps^{n+1} = eps^n - dt D(v)``;
+- ``G_a(q)``, cells -> cells: ``[q_f(i+1/2) - q_f(i-1/2)] / dx_a`` with the face mean
+  ``q_f = (q_L + q_R) / 2`` and a ghost value equal to the interior one on non-periodic
+  sides (the kernel's zero-normal-gradient ghost eps gives exactly that face pressure).
+
+With these, the pressure of the new step linearised about eps^n,
+``P^{n+1} ~ P^n + P'(eps^n) (eps^{n+1} - eps^n) = P^n - dt P' D(v)``, enters the momentum
+equation as the term ``(dt^2 / rho_s) G(P' D(v))``: a grad-div operator built from the
+*same* divergence that moves eps. (A face bulk viscosity ``dt eps P'`` is not the same
+thing: it penalises the face divergence of the viscous stencil, which the continuity
+update never sees, and it locks nearly incompressible flow.)
+
+Ordering: cells in C order over (nx, ny, nz); velocity vectors stacked by component,
+``v.reshape(3 * n_cells)`` of an array (3, nx, ny, nz). The matrices are plain scipy
+sparse products, checked in the tests against the fused kernel itself.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .fv_kernel import BC_PERIODIC
+
+
+def _kron_axis(op1d: sp.spmatrix, shape, a: int) -> sp.csr_matrix:
+    """The 1D operator ``op1d`` acting along axis ``a`` of a C-ordered ``shape`` array."""
+    before = int(np.prod(shape[:a], dtype=int))
+    after = int(np.prod(shape[a + 1:], dtype=int))
+    return sp.kron(sp.kron(sp.identity(before), op1d), sp.identity(after)).tocsr()
+
+
+def _one_d(n: int, periodic: bool):
+    """1D (face mean for the mass flux, face mean with ghost = interior, face difference).
+
+    Non-periodic: n + 1 faces, face f between cells f-1 and f; the mass-flux mean has
+    zero boundary rows. Periodic: n faces, face f between cells f and f+1 (mod n).
+    """
+    if periodic:
+        f = np.arange(n)
+        avg = sp.coo_matrix((np.full(2 * n, 0.5), (np.r_[f, f], np.r_[f, (f + 1) % n])),
+                            shape=(n, n)).tocsr()
+        diff = sp.coo_matrix((np.r_[np.ones(n), -np.ones(n)], (np.r_[f, f], np.r_[f, (f - 1) % n])),
+                             shape=(n, n)).tocsr()
+        return avg, avg, diff
+    inner = np.arange(1, n)
+    avg_m = sp.coo_matrix((np.full(2 * (n - 1), 0.5), (np.r_[inner, inner], np.r_[inner - 1, inner])),
+                          shape=(n + 1, n)).tocsr()
+    avg_g = (avg_m + sp.coo_matrix(([1.0, 1.0], ([0, n], [0, n - 1])), shape=(n + 1, n))).tocsr()
+    c = np.arange(n)
+    diff = sp.coo_matrix((np.r_[np.ones(n), -np.ones(n)], (np.r_[c, c], np.r_[c + 1, c])),
+                         shape=(n, n + 1)).tocsr()
+    return avg_m, avg_g, diff
+
+
+class PressureOperators:
+    """Sparse D (divergence of the mass flux) and G (pressure gradient) of one grid.
+
+    Args:
+        shape: cells (nx, ny, nz)
+        dx: cell sizes (m)
+        bc_kind: side codes (x-, x+, y-, y+, z-, z+) of :mod:`~pde_powder.physics.fv_kernel`
+    """
+
+    def __init__(self, shape, dx, bc_kind):
+        self.shape = tuple(int(n) for n in shape)
+        self.n_cells = int(np.prod(self.shape))
+        dx = np.asarray(dx, dtype=float)
+        self._avg_m, self._avg_g, self._diff = [], [], []
+        for a in range(3):
+            avg_m, avg_g, diff = _one_d(self.shape[a], bc_kind[2 * a] == BC_PERIODIC)
+            self._avg_m.append(_kron_axis(avg_m, self.shape, a))
+            self._avg_g.append(_kron_axis(avg_g, self.shape, a))
+            self._diff.append(_kron_axis(diff, self.shape, a) / dx[a])
+        # G_a = diff_a avg_g_a does not depend on the state
+        self.G = [(self._diff[a] @ self._avg_g[a]).tocsr() for a in range(3)]
+
+    def divergence(self, eps: np.ndarray) -> list[sp.csr_matrix]:
+        """The blocks D_a (1/m) with ``D(v) = sum_a D_a v_a`` for the face fractions of
+        ``eps`` (nx, ny, nz)."""
+        e = np.asarray(eps, dtype=float).ravel()
+        return [(self._diff[a] @ sp.diags(self._avg_g[a] @ e) @ self._avg_m[a]).tocsr()
+                for a in range(3)]
+
+    def grad_div(self, eps: np.ndarray, stiffness: np.ndarray, coef: float) -> "GradDiv":
+        """The operator ``coef * G(P' D(.))`` of a velocity, with ``P' = stiffness`` (Pa)
+        per cell and ``coef = dt^2 / rho_s``; see :class:`GradDiv`."""
+        return GradDiv(self.G, self.divergence(eps), np.asarray(stiffness, float).ravel() * coef)
+
+
+class GradDiv:
+    """``y -> G(k D(y))`` with the per-cell weight ``k = coef * P'`` folded in.
+
+    ``apply`` works on the stacked velocity (3 n); ``diagonal_blocks`` are the
+    component-a-on-component-a blocks ``G_a k D_a`` (one sparse matrix per component),
+    which a preconditioner adds to its compact operator.
+    """
+
+    def __init__(self, G, D, k):
+        self.G, self.D, self.k = G, D, k
+        self.n = k.size
+
+    def scalar(self, y: np.ndarray) -> np.ndarray:
+        """``k D(y)`` per cell: with ``k = (dt^2/rho_s) P'`` this is ``-(dt/rho_s)`` times the
+        pressure change of the step (m^2/s)."""
+        n = self.n
+        return self.k * sum(self.D[a] @ y[a * n:(a + 1) * n] for a in range(3))
+
+    def apply(self, y: np.ndarray) -> np.ndarray:
+        q = self.scalar(y)
+        return np.concatenate([self.G[a] @ q for a in range(3)])
+
+    def diagonal_blocks(self) -> list[sp.csr_matrix]:
+        kd = sp.diags(self.k)
+        return [(self.G[a] @ kd @ self.D[a]).tocsr() for a in range(3)]
+
+
+__all__ = ["GradDiv", "PressureOperators"]
