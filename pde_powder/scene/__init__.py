@@ -15,12 +15,14 @@ from .schema import (
     Initial,
     Material,
     Model,
+    Plane,
     NewtonianMaterial,
     PowderMaterial,
     Run,
     Scene,
     Wall,
     Walls,
+    plane_cells,
     scene_from_dict,
     scene_to_dict,
     side_axis,
@@ -36,7 +38,7 @@ from .toml_io import (
 
 __all__ = [
     "SceneError", "Scene", "Box", "Grid", "PowderMaterial", "NewtonianMaterial", "Material",
-    "Wall", "Walls", "Initial", "Run", "Diagnostics", "Model", "WALL_SIDES", "WALL_SIDE_AXIS",
+    "Wall", "Walls", "Initial", "Run", "Diagnostics", "Model", "Plane", "plane_cells", "WALL_SIDES", "WALL_SIDE_AXIS",
     "side_axis", "load_scene", "scene_from_dict", "scene_to_dict", "scene_to_toml",
     "scene_from_toml", "dict_to_toml", "apply_overrides", "builtin_scene_names",
     "builtin_scene", "builtin_scene_data", "override_strings",

@@ -30,6 +30,10 @@ PRESSURE_TREATMENTS = ("implicit", "explicit")
 PRECONDITIONER_NAMES = ("amg", "jacobi")
 DEFAULT_TRACKERS = ("mass_drift", "max_speed", "instability_guard")
 STORED_FIELDS = ("eps", "v")
+#: axes a stored plane can be normal to
+PLANE_AXES = ("x", "y", "z")
+#: keys of one ``diagnostics.planes`` entry
+PLANE_KEYS = ("axis", "index", "at")
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
 #: default minimal shear rate (1/s): wall speed 0.13e-3 m/s over the box height 0.0508 m
 DEFAULT_GDOT_MIN = 0.13e-3 / 0.0508
@@ -252,15 +256,31 @@ class Model:
 
 
 @dataclass(frozen=True)
+class Plane:
+    """One stored plane: the cells with ``index`` (0-based cell index) along ``axis``
+    ("x" | "y" | "z"), or the cells containing the coordinate ``at`` (m) along it.
+    Exactly one of ``index`` and ``at`` is set, as the scene gave it (so a scene
+    with ``at`` keeps its meaning when ``grid.cells`` changes); see
+    :func:`plane_cells` for the cell index and the coordinate it resolves to."""
+
+    axis: str
+    index: int | None = None
+    at: float | None = None
+
+
+@dataclass(frozen=True)
 class Diagnostics:
     """Tracker names, tracker interval ``every`` (s; None = save_every/10),
-    whether to show a progress bar, and the fields written to the output file
-    (``fields``: a subset of "eps", "v"; empty = no output file is written)."""
+    whether to show a progress bar, the fields written to the output file
+    (``fields``: a subset of "eps", "v"; empty = no output file is written) and
+    ``planes``: empty = the full 3D state is stored; otherwise only these 2D
+    slices (all normal to one axis) of the fields are stored."""
 
     trackers: tuple[str, ...] = DEFAULT_TRACKERS
     every: float | None = None
     progress: bool = True
     fields: tuple[str, ...] = STORED_FIELDS
+    planes: tuple[Plane, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -592,7 +612,89 @@ def _picard_max(value: Any) -> int:
     return value
 
 
-def _diagnostics(value: Any) -> Diagnostics:
+def plane_cell(plane: Plane, size: tuple[float, float, float],
+               cells: tuple[int, int, int]) -> tuple[int, int, float]:
+    """``(axis, index, coordinate)`` of a stored plane: axis 0, 1, 2 for x, y, z; the
+    0-based cell index along it; the cell-centre coordinate (m) of that index.
+
+    ``at`` selects the cell that contains it; on a face between two cells the upper
+    one, and ``at`` = the box size the last cell. No range checks (validation does
+    them)."""
+    axis = PLANE_AXES.index(plane.axis)
+    n, dx = cells[axis], size[axis] / cells[axis]
+    if plane.index is not None:
+        index = int(plane.index)
+    else:
+        # the 1e-9 cell tolerance puts a coordinate on a face in the upper cell despite
+        # round-off (e.g. at = L/2 on an even grid)
+        index = min(n - 1, max(0, math.floor(plane.at / dx + 1e-9)))
+    return axis, index, (index + 0.5) * dx
+
+
+def plane_cells(scene: "Scene") -> tuple[tuple[int, int, float], ...]:
+    """``(axis, index, coordinate)`` of each of ``scene.diagnostics.planes`` (see
+    :func:`plane_cell`), in the order given."""
+    return tuple(plane_cell(p, scene.box.size, scene.grid.cells)
+                 for p in scene.diagnostics.planes)
+
+
+def _planes(value: Any, size: tuple[float, float, float], cells: tuple[int, int, int],
+            fields: tuple[str, ...]) -> tuple[Plane, ...]:
+    key = "diagnostics.planes"
+    form = ('a list of tables such as [{axis = "z", index = 3}] or '
+            '[{axis = "y", at = 0.1118}]')
+    if not isinstance(value, (list, tuple)):
+        raise SceneError(f"{key} = {_fmt(value)} must be {form}")
+    if value and not fields:
+        raise SceneError(f"{key} stores slices of diagnostics.fields, but diagnostics.fields "
+                         f"= [] (no output); name at least one of "
+                         f"{', '.join(map(repr, STORED_FIELDS))} or set {key} = []")
+    planes, seen = [], {}
+    for i, entry in enumerate(value):
+        prefix = f"{key}[{i}]"
+        if not isinstance(entry, dict):
+            raise SceneError(f"{prefix} = {_fmt(entry)} must be a table, e.g. "
+                             f'{{axis = "z", index = 3}}')
+        t = _table(prefix, entry, PLANE_KEYS)
+        axis_name = _choice(f"{prefix}.axis",
+                            _required(t, prefix, "axis", f" ({', '.join(map(repr, PLANE_AXES))})"),
+                            PLANE_AXES)
+        axis = PLANE_AXES.index(axis_name)
+        n, length = cells[axis], size[axis]
+        if ("index" in t) == ("at" in t):
+            raise SceneError(f"{prefix} needs exactly one of 'index' (cell index, 0 to "
+                             f"{n - 1} along {axis_name}) and 'at' (m, 0 to {length!r} along "
+                             f"{axis_name}); got {'both' if 'index' in t else 'neither'}")
+        if "index" in t:
+            index = t["index"]
+            if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < n:
+                raise SceneError(
+                    f"{prefix}.index = {_fmt(index)} must be an integer in the allowed range "
+                    f"[0, {n - 1}] (grid.cells along {axis_name} = {n})")
+            plane = Plane(axis=axis_name, index=index)
+        else:
+            at = _num(f"{prefix}.at", t["at"], "m")
+            if not (math.isfinite(at) and 0.0 <= at <= length):
+                raise SceneError(f"{prefix}.at = {_fmt(at)} m is outside the box: allowed range "
+                                 f"[0, {length!r}] m (box.size along {axis_name})")
+            plane = Plane(axis=axis_name, at=at)
+        if planes and axis_name != planes[0].axis:
+            raise SceneError(
+                f"{prefix}.axis = {axis_name!r} but {key}[0].axis = {planes[0].axis!r}: all "
+                "planes of a run must be normal to one axis (the output file holds one 2D "
+                "grid); run the scene once per axis")
+        _, cell, coord = plane_cell(plane, size, cells)
+        if cell in seen:
+            raise SceneError(f"{prefix} selects the same plane as {key}[{seen[cell]}] "
+                             f"({axis_name} cell index {cell}, {axis_name} = {coord:.6g} m); "
+                             "each plane may be stored once")
+        seen[cell] = i
+        planes.append(plane)
+    return tuple(planes)
+
+
+def _diagnostics(value: Any, size: tuple[float, float, float],
+                 cells: tuple[int, int, int]) -> Diagnostics:
     t = _table("diagnostics", value, DIAGNOSTICS_KEYS)
     trackers = t.get("trackers", DEFAULT_TRACKERS)
     if not isinstance(trackers, (list, tuple)) or not all(isinstance(x, str) and x.strip() for x in trackers):
@@ -608,12 +710,14 @@ def _diagnostics(value: Any) -> Diagnostics:
                              f"allowed: {', '.join(map(repr, STORED_FIELDS))}")
     if len(set(fields)) != len(fields):
         raise SceneError(f"diagnostics.fields = {_fmt(fields)} names a field twice")
+    # stored in the canonical order, so the file layout does not depend on the list
+    fields = tuple(f for f in STORED_FIELDS if f in fields)
     return Diagnostics(
         trackers=tuple(trackers),
         every=None if every is None else _positive("diagnostics.every", every, "s"),
         progress=_bool("diagnostics.progress", t.get("progress", True)),
-        # stored in the canonical order, so the file layout does not depend on the list
-        fields=tuple(f for f in STORED_FIELDS if f in fields),
+        fields=fields,
+        planes=_planes(t.get("planes", ()), size, cells, fields),
     )
 
 
@@ -656,7 +760,7 @@ def scene_from_dict(data: dict) -> Scene:
         gravity=_vec3("gravity", t.get("gravity", DEFAULT_GRAVITY), "finite numbers", "m/s^2"),
         initial=_initial(t.get("initial", {}), material),
         run=_run(_required_top(t, "run")),
-        diagnostics=_diagnostics(t.get("diagnostics", {})),
+        diagnostics=_diagnostics(t.get("diagnostics", {}), box.size, tuple(cells)),
         model=_model(t.get("model", {})),
     )
 
@@ -691,6 +795,7 @@ def scene_to_dict(scene: Scene) -> dict:
         "walls": {side: _fields(wall) for side, wall in scene.walls.items()},
         "initial": _fields(scene.initial),
         "run": _fields(scene.run),
-        "diagnostics": _fields(scene.diagnostics),
+        "diagnostics": {**_fields(scene.diagnostics),
+                        "planes": [_fields(p) for p in scene.diagnostics.planes]},
         "model": _fields(scene.model),
     }
