@@ -3,7 +3,8 @@
     pde-powder scene NAME                      print a built-in scene as TOML
     pde-powder scene --list                    list the built-in scenes
     pde-powder run SCENE [--set KEY=VALUE ...] [--out FILE.h5 | --no-out] [--quiet]
-    pde-powder run SCENE --explain             print terms, operators, trackers; no run
+    pde-powder run SCENE --explain             print terms, operators, trackers, what is
+                                               stored; no run
     pde-powder plot FILE.h5 [--time T] [--out DIR] [--threshold F]
 """
 
@@ -61,10 +62,15 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_plot(args) -> int:
+    from .io import OutputLayoutError
     from .viz import make_all_figures
 
     out_dir = Path(args.out) if args.out else Path(args.file).with_suffix("")
-    paths = make_all_figures(args.file, out_dir, time=args.time, threshold=args.threshold)
+    try:
+        paths = make_all_figures(args.file, out_dir, time=args.time, threshold=args.threshold)
+    except OutputLayoutError as err:
+        print(f"pde-powder: error: {err}", file=sys.stderr)
+        return 2
     for p in paths:
         print(p)
     return 0
@@ -91,8 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-out", action="store_true",
                    help="write no output file (trackers still run)")
     r.add_argument("--explain", action="store_true",
-                   help="print which terms, boundary operators, trackers and output the "
-                        "scene uses and why, then exit without running")
+                   help="print which terms, boundary operators, trackers and output (fields, "
+                        "planes, interval) the scene uses and why, then exit without running")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)
 

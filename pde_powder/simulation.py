@@ -24,9 +24,9 @@ from pde.solvers import Controller
 from pde.trackers import ProgressTracker
 
 from .diagnostics import TRACKERS, InstabilityGuard, SimulationUnstable, make_tracker
-from .io import mark_output, open_output, stored_fields
+from .io import mark_output, open_output, plane_output, stored_fields
 from .model import PowderFlowPDE, initial_state, make_grid
-from .scene import Scene, SceneError, scene_to_toml
+from .scene import Scene, SceneError, plane_cells, scene_to_toml
 from .stepping import choose_dt, make_solver, resolve_stepper
 
 
@@ -103,6 +103,11 @@ class Simulation:
         # diagnostics.fields = [] asks for no output: no file is written at all
         self.fields = scene.diagnostics.fields
         self.output = Path(output) if output is not None and self.fields else None
+        # diagnostics.planes: only these 2D slices of the fields are stored
+        self.planes = None
+        if scene.diagnostics.planes:
+            self.planes = plane_output(self.grid, plane_cells(scene), self.fields,
+                                       at=[p.at for p in scene.diagnostics.planes])
         self.progress = scene.diagnostics.progress if progress is None else progress
         self.limits = self.initial_limits()
         self.dt = self._choose_dt()
@@ -216,9 +221,11 @@ class Simulation:
                                                  if n != "instability_guard"]
         storage = None
         if self.output is not None:
-            storage = open_output(self.output, scene_to_toml(scene), fields=self.fields)
-            ordered.append(storage.tracker(run.save_every,
-                                           transformation=stored_fields(self.fields)))
+            storage = open_output(self.output, scene_to_toml(scene), fields=self.fields,
+                                  planes=self.planes)
+            transformation = (stored_fields(self.fields) if self.planes is None
+                              else self.planes.transformation)
+            ordered.append(storage.tracker(run.save_every, transformation=transformation))
         ordered.extend(extra_trackers)
         if self.progress:
             ordered.append(ProgressTracker(interrupts=max(run.t_end / 200, interval)))
@@ -298,13 +305,38 @@ class Simulation:
                          + ", ".join(scene.diagnostics.trackers))
         else:
             lines.append("trackers: none")
-        if self.output is not None:
-            lines.append(f"output: {self.output}, fields {', '.join(self.fields)}, "
-                         f"every {run.save_every:.4g} s")
-        else:
-            why_none = ("diagnostics.fields = []" if not self.fields else "no output file asked")
-            lines.append(f"output: none ({why_none})")
+        lines.extend(self.explain_output())
         return "\n".join(lines)
+
+    def explain_output(self) -> list[str]:
+        """Lines of :meth:`explain` on what is stored: file, fields, planes, interval."""
+        run = self.scene.run
+        if self.output is None:
+            why_none = ("diagnostics.fields = []" if not self.fields else "no output file asked")
+            return [f"output: none ({why_none})"]
+        n_cells = int(np.prod(self.grid.shape))
+        full = sum(1 if f == "eps" else 3 for f in self.fields) * n_cells
+        n_saves = math.floor(run.t_end / run.save_every + 1e-9) + 1
+        lines = [f"output: {self.output}, fields {', '.join(self.fields)}, every "
+                 f"{run.save_every:.4g} s (about {n_saves} stored times)"]
+        if self.planes is None:
+            lines.append(f"  stored: the full 3D fields on the {self.grid.shape} grid "
+                         f"({full} values per stored time; diagnostics.planes stores 2D "
+                         "slices only)")
+            return lines
+        info = self.planes.info
+        size = len(self.planes.labels) * int(np.prod(self.planes.grid.shape))
+        axes = "-".join(info["plane_grid_axes"])
+        lines.append(f"  stored: {len(info['planes'])} plane(s) normal to {info['plane_axis']} "
+                     f"(diagnostics.planes), each on the {axes} grid {self.planes.grid.shape}: "
+                     f"{size} values per stored time instead of {full} for the 3D fields")
+        for p in info["planes"]:
+            asked = (f"asked at {p['at_m']:g} m" if p["at_m"] is not None
+                     else "asked by index")
+            lines.append(f"  plane {p['axis']} index {p['index']}: {p['axis']} = "
+                         f"{p['coordinate_m']:.6g} m (cell centre; {asked}), "
+                         f"{', '.join(p['labels'])}")
+        return lines
 
     def _finish_output(self, storage, controller, failure, wall) -> None:
         info = controller.info

@@ -1,5 +1,9 @@
 """Output files: py-pde FileStorage plus self-describing metadata."""
 
-from .storage import mark_output, open_output, package_versions, read_output, stored_fields
+from .storage import (OutputLayoutError, PlaneData, PlaneOutput, StoredPlane, mark_output,
+                      open_output, output_layout, package_versions, plane_output, read_output,
+                      read_planes, stored_fields)
 
-__all__ = ["mark_output", "open_output", "package_versions", "read_output", "stored_fields"]
+__all__ = ["OutputLayoutError", "PlaneData", "PlaneOutput", "StoredPlane", "mark_output",
+           "open_output", "output_layout", "package_versions", "plane_output", "read_output",
+           "read_planes", "stored_fields"]

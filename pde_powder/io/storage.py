@@ -1,10 +1,16 @@
 """HDF5 output through py-pde's :class:`pde.FileStorage`.
 
-Each stored state is the FieldCollection [eps, v] on the scene's grid (py-pde
-keeps the grid, hence the coordinates in m, in the file). The file's attributes
-also hold ``scene_toml`` (the scene that produced it), ``versions`` (package
-versions), ``units`` and ``created``; a run that stopped early adds
-``stop_reason``.
+Layout "state" (the default): each stored state is the FieldCollection [eps, v]
+(or the subset ``diagnostics.fields``) on the scene's 3D grid. Layout "planes"
+(``diagnostics.planes``): each stored state is a FieldCollection of ScalarFields
+on the 2D CartesianGrid of the planes' two in-plane axes, plane by plane, labelled
+``"eps@z3"``, ``"v_x@z3"``, ``"v_y@z3"``, ``"v_z@z3"`` (field, axis, cell index); v
+keeps its three components in the box frame. py-pde keeps the grid, hence the
+coordinates in m, in the file. The file's attributes also hold ``layout``,
+``scene_toml`` (the scene that produced it), ``versions`` (package versions),
+``units``, ``fields`` and ``created``; plane files add ``plane_axis``,
+``plane_grid_axes``, ``plane_cell_centres_m`` and ``planes``; after the run
+``stop_reason`` and the other entries of :func:`mark_output`.
 """
 
 from __future__ import annotations
@@ -15,8 +21,20 @@ import importlib.metadata
 import platform
 from pathlib import Path
 
+from dataclasses import dataclass
+from typing import Sequence
+
 import h5py
+import numpy as np
 import pde
+
+AXES = ("x", "y", "z")
+#: stored field -> its rows of the state data (4, nx, ny, nz) and their names
+FIELD_ROWS = {"eps": ((0, "eps"),), "v": ((1, "v_x"), (2, "v_y"), (3, "v_z"))}
+
+
+class OutputLayoutError(ValueError):
+    """An output file is not of the layout a reader needs (e.g. planes, not 3D states)."""
 
 
 def package_versions() -> dict[str, str]:
@@ -44,24 +62,156 @@ def stored_fields(fields=("eps", "v")):
     return transformation
 
 
-def open_output(path: str | Path, scene_toml: str, fields=("eps", "v")) -> pde.FileStorage:
-    """A FileStorage that truncates ``path`` and records the scene, versions and the
-    names of the stored fields."""
+@dataclass(frozen=True)
+class PlaneOutput:
+    """What a plane file stores: the py-pde ``transformation`` (3D state -> collection
+    on ``grid``, the 2D grid of the planes), the ``labels`` of the stored fields and
+    the ``info`` entries that describe the planes."""
+
+    grid: pde.CartesianGrid
+    labels: tuple[str, ...]
+    info: dict
+    transformation: object
+
+
+def plane_output(grid: pde.CartesianGrid, planes: Sequence[tuple[int, int, float]],
+                 fields=("eps", "v"), at: Sequence[float | None] | None = None) -> PlaneOutput:
+    """The storage of 2D planes of a 3D state on ``grid``.
+
+    planes: ``(axis, index, coordinate)`` per plane (axis 0, 1, 2 = x, y, z; all the
+    same axis; 0-based cell index; cell-centre coordinate in m), e.g. from
+    :func:`pde_powder.scene.plane_cells`; fields: names from "eps", "v"; at: the
+    coordinate (m) each plane was asked at, None where it was asked by index.
+    """
+    planes = [(int(a), int(i), float(c)) for a, i, c in planes]
+    if not planes:
+        raise ValueError("plane_output needs at least one plane")
+    axis = planes[0][0]
+    if any(a != axis for a, _, _ in planes):
+        raise ValueError("all planes must be normal to one axis")
+    keep = [a for a in range(3) if a != axis]
+    grid2d = pde.CartesianGrid([grid.axes_bounds[a] for a in keep], [grid.shape[a] for a in keep],
+                               periodic=[grid.periodic[a] for a in keep])
+    rows = [row for name in fields for row in FIELD_ROWS[name]]
+    at = list(at) if at is not None else [None] * len(planes)
+    labels, described = [], []
+    for (_, index, coord), asked in zip(planes, at):
+        mine = [f"{name}@{AXES[axis]}{index}" for _, name in rows]
+        labels += mine
+        described.append({"axis": AXES[axis], "index": index, "coordinate_m": coord,
+                          "at_m": None if asked is None else float(asked), "labels": mine})
+    info = {
+        "plane_axis": AXES[axis],
+        "plane_grid_axes": [AXES[a] for a in keep],
+        "plane_cell_centres_m": {AXES[a]: [float(c) for c in grid.axes_coords[a]] for a in keep},
+        "planes": described,
+    }
+    indices = [index for _, index, _ in planes]
+    row_index = [r for r, _ in rows]
+    labels_t = tuple(labels)
+
+    def transformation(state, t):
+        data = np.take(state.data[row_index], indices, axis=1 + axis)  # (rows, ..., planes, ...)
+        data = np.moveaxis(data, 1 + axis, 0)  # (planes, rows, n1, n2)
+        flat = data.reshape(len(indices) * len(row_index), *grid2d.shape)
+        return pde.FieldCollection([pde.ScalarField(grid2d, flat[k], label=labels_t[k])
+                                    for k in range(flat.shape[0])])
+
+    return PlaneOutput(grid=grid2d, labels=labels_t, info=info, transformation=transformation)
+
+
+def open_output(path: str | Path, scene_toml: str, fields=("eps", "v"),
+                planes: PlaneOutput | None = None) -> pde.FileStorage:
+    """A FileStorage that truncates ``path`` and records the scene, versions, the
+    names of the stored fields and, for a plane file, the planes."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     info = {
+        "layout": "state" if planes is None else "planes",
         "scene_toml": scene_toml,
         "versions": package_versions(),
         "units": "SI: coordinates m, time s, v m/s, eps dimensionless",
         "fields": list(fields),
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(),
     }
+    if planes is not None:
+        info.update(planes.info)
     return pde.FileStorage(str(path), info=info, write_mode="truncate")
 
 
 def read_output(path: str | Path) -> pde.FileStorage:
     """Open an output file read-only."""
     return pde.FileStorage(str(path), write_mode="readonly")
+
+
+@dataclass(frozen=True)
+class StoredPlane:
+    """One plane of a plane file (SI): ``axis`` ("x" | "y" | "z") and cell ``index``
+    along it, ``coordinate`` (m, the cell centre), ``at`` (m, as asked; None when
+    asked by index), ``axes`` (the two in-plane axes, e.g. ("x", "y")), ``coords``
+    (their cell centres, m), ``eps`` of shape (nt, n1, n2) and ``v`` (m/s, components
+    x, y, z) of shape (nt, 3, n1, n2); None for a field that was not stored."""
+
+    axis: str
+    index: int
+    coordinate: float
+    at: float | None
+    axes: tuple[str, str]
+    coords: tuple[np.ndarray, np.ndarray]
+    eps: np.ndarray | None
+    v: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class PlaneData:
+    """A plane file in memory: stored ``times`` (s), the ``planes`` in the order the
+    scene gave them, and the file's ``info`` attributes (``scene_toml``, ...)."""
+
+    times: np.ndarray
+    planes: tuple[StoredPlane, ...]
+    info: dict
+    path: Path | None = None
+
+
+def output_layout(info: dict) -> str:
+    """"state" or "planes": the layout of a file with py-pde ``info`` attributes."""
+    return info.get("layout", "state")
+
+
+def read_planes(path: str | Path) -> PlaneData:
+    """Read a plane file (written with ``diagnostics.planes``) into arrays."""
+    storage = read_output(path)
+    try:
+        info = dict(storage.info)
+        if output_layout(info) != "planes":
+            raise OutputLayoutError(f"{path}: holds full 3D states, not planes "
+                                    "(read it with pde_powder.viz.load_run)")
+        n = len(storage)
+        times = np.asarray(storage.times[:n], dtype=float)
+        data = np.asarray(storage.data[:n], dtype=float)  # (nt, rows, n1, n2)
+        grid = storage.grid
+    finally:
+        storage.close()
+    fields = list(info["fields"])
+    per_plane = sum(len(FIELD_ROWS[f]) for f in fields)
+    axes = tuple(info["plane_grid_axes"])
+    coords = tuple(np.asarray(c, dtype=float) for c in grid.axes_coords)
+    planes = []
+    for k, p in enumerate(info["planes"]):
+        block = data[:, k * per_plane:(k + 1) * per_plane]
+        eps = v = None
+        row = 0
+        for name in fields:
+            width = len(FIELD_ROWS[name])
+            if name == "eps":
+                eps = block[:, row]
+            else:
+                v = block[:, row:row + width]
+            row += width
+        planes.append(StoredPlane(axis=p["axis"], index=int(p["index"]),
+                                  coordinate=float(p["coordinate_m"]), at=p.get("at_m"),
+                                  axes=axes, coords=coords, eps=eps, v=v))
+    return PlaneData(times=times, planes=tuple(planes), info=info, path=Path(path))
 
 
 def mark_output(path: str | Path, meta: dict) -> None:

@@ -11,7 +11,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..io import read_output
+from ..io import OutputLayoutError, output_layout, read_output
 from ..scene import Scene, scene_from_toml
 
 
@@ -56,9 +56,25 @@ def wall_period(scene: Scene) -> float | None:
 
 
 def load_run(path: str | Path) -> RunData:
-    """Read a FileStorage output file (states [eps, v]) into a :class:`RunData` (SI units)."""
+    """Read a FileStorage output file (states [eps, v]) into a :class:`RunData` (SI units).
+
+    Raises :class:`~pde_powder.io.OutputLayoutError` for a file that holds planes
+    (``diagnostics.planes``) or not both fields (``diagnostics.fields``)."""
     storage = read_output(path)
     try:
+        if output_layout(storage.info) == "planes":
+            planes = ", ".join(f"{p['axis']} index {p['index']}"
+                               for p in storage.info.get("planes", []))
+            raise OutputLayoutError(
+                f"{path}: holds only 2D planes ({planes}; scene key diagnostics.planes), "
+                "not the 3D states that the figures and the dead zone need; read it with "
+                "pde_powder.io.read_planes, or rerun with diagnostics.planes = []")
+        fields = storage.info.get("fields", ["eps", "v"])
+        if list(fields) != ["eps", "v"]:
+            raise OutputLayoutError(
+                f"{path}: holds only the field(s) {', '.join(fields)} (scene key "
+                "diagnostics.fields); the figures need both eps and v; rerun with "
+                'diagnostics.fields = ["eps", "v"]')
         n = len(storage)
         if n == 0:
             raise ValueError(f"{path}: the file holds no stored states")
