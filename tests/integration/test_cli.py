@@ -31,6 +31,8 @@ BAD = [
     (["--set", "run.dt=nan"], "run.dt"),
     (["--set", "run.stepper=\"warp-drive\""], "run.stepper"),
     (["--set", "diagnostics.trackers=[\"nope\"]"], "diagnostics.trackers"),
+    (["--set", 'diagnostics.planes=[{axis="z",index=99}]'], "diagnostics.planes[0].index"),
+    (["--set", 'diagnostics.planes=[{axis="y",at=1.0}]'], "diagnostics.planes[0].at"),
 ]
 
 

@@ -420,3 +420,65 @@ def test_semi_implicit_options_are_validated():
         load_scene("paper-box", ["run.picard_max=0"])
     with pytest.raises(SceneError, match="run.picard_tol"):
         load_scene("paper-box", ["run.picard_tol=-1"])
+
+
+# ------------------------------------------------------------------ diagnostics.planes
+
+
+def _planes(planes: str, *more: str) -> Scene:
+    """paper-box on cells 14 x 112 x 26 (box 0.0279 x 0.2236 x 0.0508 m) with these planes."""
+    return load_scene("paper-box", ["grid.cells=[14,112,26]", f"diagnostics.planes={planes}",
+                                    *more])
+
+
+def test_planes_by_index_and_by_coordinate():
+    from pde_powder.scene import Plane, plane_cells
+
+    s = _planes('[{axis = "y", at = 0.1118}, {axis = "y", index = 0}, {axis = "y", at = 0.2236}]')
+    assert s.diagnostics.planes == (Plane("y", at=0.1118), Plane("y", index=0),
+                                    Plane("y", at=0.2236))
+    dy = 0.2236 / 112
+    cells = plane_cells(s)
+    # at = L/2 lies on the face between cells 55 and 56: the upper cell; at = L: the last
+    assert [(a, i) for a, i, _ in cells] == [(1, 56), (1, 0), (1, 111)]
+    assert [c for _, _, c in cells] == pytest.approx([56.5 * dy, 0.5 * dy, 111.5 * dy])
+    assert load_scene("paper-box").diagnostics.planes == ()  # default: the full state
+
+
+def test_planes_round_trip_keep_at_and_index():
+    s = _planes('[{axis = "z", at = 0.0292}, {axis = "z", index = 3}]')
+    text = scene_to_toml(s)
+    assert 'planes = [{axis = "z", at = 0.0292}, {axis = "z", index = 3}]' in text
+    assert scene_from_toml(text) == s
+    assert scene_from_dict(scene_to_dict(s)) == s
+
+
+@pytest.mark.parametrize("planes, more, match", [
+    ('[{axis = "w", index = 0}]', [], r"diagnostics\.planes\[0\]\.axis = 'w' must be one of 'x', 'y', 'z'"),
+    ('[{axis = "z", index = 26}]', [], r"diagnostics\.planes\[0\]\.index = 26 .*\[0, 25\] \(grid\.cells along z = 26\)"),
+    ('[{axis = "x", index = -1}]', [], r"diagnostics\.planes\[0\]\.index = -1 .*\[0, 13\]"),
+    ('[{axis = "x", index = 1.0}]', [], r"diagnostics\.planes\[0\]\.index = 1\.0 must be an integer"),
+    ('[{axis = "z", at = 0.06}]', [], r"diagnostics\.planes\[0\]\.at = 0\.06 m is outside the box: allowed range \[0, 0\.0508\] m"),
+    ('[{axis = "y", at = -0.001}]', [], r"diagnostics\.planes\[0\]\.at = -0\.001 m is outside"),
+    ('[{axis = "y", at = nan}]', [], r"diagnostics\.planes\[0\]\.at = nan m is outside"),
+    ('[{axis = "z", index = 2}, {axis = "z", at = 0.005}]', [],
+     r"diagnostics\.planes\[1\] selects the same plane as diagnostics\.planes\[0\] \(z cell index 2"),
+    ('[{axis = "z", index = 2}, {axis = "z", index = 2}]', [], r"diagnostics\.planes\[1\] selects the same plane"),
+    ('[{axis = "z", index = 2}, {axis = "x", index = 2}]', [], r"diagnostics\.planes\[1\]\.axis = 'x' but .*normal to one axis"),
+    ('[{axis = "z"}]', [], r"diagnostics\.planes\[0\] needs exactly one of 'index' .* got neither"),
+    ('[{axis = "z", index = 1, at = 0.01}]', [], r"diagnostics\.planes\[0\] needs exactly one .* got both"),
+    ('[{index = 1}]', [], r"missing required scene key 'diagnostics\.planes\[0\]\.axis'"),
+    ('[{axis = "z", idx = 1}]', [], r"unknown scene key 'diagnostics\.planes\[0\]\.idx'; .*at, axis, index"),
+    ('{axis = "z", index = 1}', [], r"diagnostics\.planes = .* must be a list of tables"),
+    ('["z"]', [], r"diagnostics\.planes\[0\] = 'z' must be a table"),
+    ('[{axis = "z", index = 1}]', ["diagnostics.fields=[]"], r"diagnostics\.planes stores slices .*diagnostics\.fields = \[\]"),
+])
+def test_bad_planes_are_named(planes, more, match):
+    with pytest.raises(SceneError, match=match):
+        _planes(planes, *more)
+
+
+def test_plane_index_is_checked_against_the_overridden_grid():
+    assert _planes('[{axis = "z", index = 3}]', "grid.cells=[3,8,4]").diagnostics.planes
+    with pytest.raises(SceneError, match=r"\[0, 3\] \(grid\.cells along z = 4\)"):
+        _planes('[{axis = "z", index = 4}]', "grid.cells=[3,8,4]")
