@@ -299,6 +299,9 @@ class Simulation:
                          + ("  (not applied: no face loop along this axis)" if skipped else ""))
         lines.append(f"stepper: {self.stepper.name}, dt {self.dt:.4g} s, t_end {run.t_end:g} s "
                      f"(~{math.ceil(run.t_end / self.dt)} steps), backend {run.backend}")
+        if self.stepper.name == "semi-implicit":
+            lines.append("  its explicit part and mass update evaluate the full fused kernel "
+                         "(all terms), not the variant above")
         interval = self.tracker_interval()
         if scene.diagnostics.trackers:
             lines.append(f"trackers (every {interval:.4g} s): "
