@@ -135,7 +135,7 @@ def test_unknown_key_nested():
     msg = error_of(d)
     assert msg == ("unknown scene key 'run.t_ned'; allowed keys in [run]: adaptive, backend, "
                    "cfl, dt, dt_max, dt_min, linear_rtol, picard_max, picard_tol, preconditioner, "
-                   "pressure, save_every, stepper, t_end, tolerance")
+                   "pressure, pressure_theta, save_every, stepper, t_end, tolerance")
     d = powder()
     d["walls"]["y_lo"]["sped"] = 1.0
     msg = error_of(d)
@@ -420,6 +420,10 @@ def test_semi_implicit_options_are_validated():
         load_scene("paper-box", ["run.picard_max=0"])
     with pytest.raises(SceneError, match="run.picard_tol"):
         load_scene("paper-box", ["run.picard_tol=-1"])
+    assert load_scene("paper-box", ["run.pressure_theta=1.0"]).run.pressure_theta == 1.0
+    for bad in ("0.4", "1.5", "nan"):
+        with pytest.raises(SceneError, match=r"run.pressure_theta .*\[0.5, 1\]"):
+            load_scene("paper-box", [f"run.pressure_theta={bad}"])
 
 
 # ------------------------------------------------------------------ diagnostics.planes
