@@ -84,21 +84,26 @@ def face_viscosities(state, t, dx, mat, bc_kind, bc_par, vx, vy, vz):
 
 
 @numba.njit(cache=True, parallel=True)
-def viscous_force(v, t, dx, bc_kind, bc_par, vx, vy, vz):
-    """Viscous force density -div(T_visc) (Pa/m) of velocity ``v`` (3, nx, ny, nz) with
-    frozen face viscosities; walls move as ``bc_par`` says at time t (s)."""
+def viscous_force_into(v, t, dx, bc_kind, bc_par, vx, vy, vz, pad, fx, fy, fz, out):
+    """:func:`viscous_force` into preallocated work arrays (the semi-implicit stepper calls
+    it once per Krylov iteration; fresh arrays would be paged in on every call).
+
+    Work arrays: ``pad`` (4, nx+2, ny+2, nz+2), ``fx`` (3, nx+1, ny, nz), ``fy``
+    (3, nx, ny+1, nz), ``fz`` (3, nx, ny, nz+1); the result goes to ``out`` (3, nx, ny, nz),
+    which is returned. Row 0 of ``pad`` (eps) is not read by the viscous flux."""
     n0, n1, n2 = v.shape[1], v.shape[2], v.shape[3]
-    pad = _padded(np.ones((n0, n1, n2)), v, t, bc_kind, bc_par)
+    for c in range(3):
+        for i in numba.prange(n0):
+            for j in range(n1):
+                for k in range(n2):
+                    pad[1 + c, i + 1, j + 1, k + 1] = v[c, i, j, k]
+    fill_ghosts(pad, t, bc_kind, bc_par)
     flat = pad.reshape((4, -1))
     inv_dx = 1.0 / dx
-    fx = np.empty((3, n0 + 1, n1, n2))
-    fy = np.empty((3, n0, n1 + 1, n2))
-    fz = np.empty((3, n0, n1, n2 + 1))
     mat = np.zeros(16)
     _faces(0, flat, (n0, n1, n2), inv_dx, mat, 1, vx, fx)
     _faces(1, flat, (n0, n1, n2), inv_dx, mat, 1, vy, fy)
     _faces(2, flat, (n0, n1, n2), inv_dx, mat, 1, vz, fz)
-    out = np.empty_like(v)
     for i in numba.prange(n0):
         for j in range(n1):
             for k in range(n2):
@@ -107,6 +112,26 @@ def viscous_force(v, t, dx, bc_kind, bc_par, vx, vy, vz):
                                         + (fy[c, i, j + 1, k] - fy[c, i, j, k]) * inv_dx[1]
                                         + (fz[c, i, j, k + 1] - fz[c, i, j, k]) * inv_dx[2])
     return out
+
+
+@numba.njit(cache=True)
+def viscous_force(v, t, dx, bc_kind, bc_par, vx, vy, vz):
+    """Viscous force density -div(T_visc) (Pa/m) of velocity ``v`` (3, nx, ny, nz) with
+    frozen face viscosities; walls move as ``bc_par`` says at time t (s)."""
+    n0, n1, n2 = v.shape[1], v.shape[2], v.shape[3]
+    pad = np.zeros((4, n0 + 2, n1 + 2, n2 + 2))
+    fx = np.empty((3, n0 + 1, n1, n2))
+    fy = np.empty((3, n0, n1 + 1, n2))
+    fz = np.empty((3, n0, n1, n2 + 1))
+    return viscous_force_into(v, t, dx, bc_kind, bc_par, vx, vy, vz, pad, fx, fy, fz,
+                              np.empty_like(v))
+
+
+def force_buffers(shape):
+    """Work arrays (pad, fx, fy, fz, out) of :func:`viscous_force_into` for ``shape``."""
+    n0, n1, n2 = shape
+    return (np.zeros((4, n0 + 2, n1 + 2, n2 + 2)), np.empty((3, n0 + 1, n1, n2)),
+            np.empty((3, n0, n1 + 1, n2)), np.empty((3, n0, n1, n2 + 1)), np.empty((3, n0, n1, n2)))
 
 
 def face_arrays(shape) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -123,5 +148,5 @@ def homogeneous_bc_par(bc_par: np.ndarray) -> np.ndarray:
     return par
 
 
-__all__ = ["BC_PERIODIC", "face_arrays", "face_viscosities", "homogeneous_bc_par",
+__all__ = ["BC_PERIODIC", "face_arrays", "force_buffers", "viscous_force_into", "face_viscosities", "homogeneous_bc_par",
            "viscous_force"]

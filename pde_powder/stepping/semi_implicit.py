@@ -125,6 +125,7 @@ class SemiImplicitSolver(SolverBase):
         shape = grid.shape
         n = 3 * int(np.prod(shape))
         faces = V.face_arrays(shape)
+        work = V.force_buffers(shape)  # reused by every Krylov iteration
         zeros = np.zeros((3,) + shape)
         trial = np.empty((4,) + shape)  # (eps^n, velocity iterate), reused by every step
         stats = {"steps": 0, "picard_last": 0, "picard_max": 0, "picard_total": 0,
@@ -201,8 +202,9 @@ class SemiImplicitSolver(SolverBase):
                     precond.update(eps0, faces, scale, extra)
 
                 def matvec(y):
-                    out = (eps0 * y.reshape(x.shape)
-                           - scale * V.viscous_force(y.reshape(x.shape), t1, dx, kind, par_h, *faces)).ravel()
+                    y3 = y.reshape(x.shape)
+                    f = V.viscous_force_into(y3, t1, dx, kind, par_h, *faces, *work)
+                    out = (eps0 * y3 - scale * f).ravel()
                     if grad_div is not None:
                         out -= grad_div.apply(y)
                     return out

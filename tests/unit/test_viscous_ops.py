@@ -114,3 +114,20 @@ def test_compact_diagonal_is_the_diagonal_of_the_compact_matrices(bcs):
     diag = compact_diagonal(eps, dx, faces, 1e-3, bc_kind)
     for c, m in enumerate(compact_matrices(eps, dx, faces, 1e-3, bc_kind)):
         np.testing.assert_allclose(diag[c].ravel(), m.diagonal(), rtol=1e-13)
+
+
+def test_viscous_force_into_reused_buffers_matches_fresh_arrays():
+    """The stepper's reused work arrays (here pre-filled with NaN, then reused for a second
+    velocity) give the same force as fresh arrays: nothing stale is read."""
+    rng = np.random.default_rng(10)
+    state = _random_state(rng)
+    dx = np.array([0.004, 0.003, 0.005])
+    bc_kind, bc_par = _boundaries(BC_CASES[0])
+    faces = V.face_arrays(state.shape[1:])
+    V.face_viscosities(state, 0.3, dx, _material(K.KIND_POWDER), bc_kind, bc_par, *faces)
+    work = V.force_buffers(state.shape[1:])
+    for w in work:
+        w[...] = np.nan
+    for v in (state[1:], rng.standard_normal(state[1:].shape)):
+        got = V.viscous_force_into(v, 0.3, dx, bc_kind, bc_par, *faces, *work).copy()
+        np.testing.assert_array_equal(got, V.viscous_force(v, 0.3, dx, bc_kind, bc_par, *faces))

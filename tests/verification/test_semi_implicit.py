@@ -129,9 +129,7 @@ def test_implicit_pressure_settles_the_uncapped_column_at_five_times_the_acousti
     pressure treatment), the column compacts to the
     lidded hydrostatic profile of spec 5.1 (the same reference as the explicit test in
     test_powder.py) with steps over 5x the acoustic limit and over 100x the viscous one, which the
-    linearised implicit pressure allows; mass to round-off, floor carries the weight. (At 13x,
-    dt = 0.02 s, it has settled only 10 % of the way by t = 0.8 s: the implicit pressure acts
-    as a bulk viscosity dt eps P', so large steps slow the compaction down.)"""
+    linearised implicit pressure allows; mass to round-off, floor carries the weight."""
     from scipy import optimize
 
     from pde_powder.physics.reference import hydrostatic_powder_closed_form
