@@ -17,8 +17,10 @@ every ``SAVE_EVERY`` = T/32 in memory; the observables are taken over the last h
 * ``dead_zone_height_cm``: the mean over x of the dead-zone height h(x) of
   :func:`pde_powder.viz.deadzone.dead_zone` (a cell is dead where max |v| over the window is
   below ``fraction * v0``; h is the top of the bottom-connected dead run of a column, maximised
-  over y), for the paper's criterion ``fraction = 0.05`` and a stricter ``0.005``;
-  ``dead_fraction``: the share of dead cells;
+  over y), for the paper's criterion ``fraction = 0.05`` and the stricter ``0.005`` and
+  ``0.0005`` (suffixes ``_0.5pct``, ``_0.05pct``); ``dead_fraction``: the share of dead cells.
+  h(x) takes the deadest column of each x, so it is the full height H wherever the middle
+  of the box is at rest; the dead fraction is the more telling number there;
 * ``wall_force_N``: the x force that the powder passes to the moving walls,
   ``(|F_x(y_lo)| + |F_x(y_hi)|) / 2`` from the scheme's face fluxes
   (:func:`pde_powder.diagnostics.reductions.wall_forces`), averaged over the stored states of
@@ -28,13 +30,13 @@ every ``SAVE_EVERY`` = T/32 in memory; the observables are taken over the last h
   as the material can pass on; ``force_ratio``: their ratio, averaged per state;
   ``force_ratio_max``: its largest value over every non-switch stored state of the run;
 * ``centre_eps``: eps in the cell nearest (W/2, L/2, H/2), averaged over the window
-  (``centre_eps_t0`` at t = 0);
+  (``centre_eps_t0`` at t = 0; ``centre_eps_change`` = the difference);
 * auxiliary: ``mean_speed_over_v0`` (volume mean of |v| over the window's states) and
   ``max_speed_over_v0`` (largest |v| in the window), both divided by v0.
 
 For every observable, ``relative_change`` is ``(value - value_default) / |value_default|``.
 The grid study adds, per observable, the change from the coarse to the default grid and from
-the default to the fine one (both relative to the finer value) and a verdict
+the default to the fine one (``(finer - coarser) / |finer|``) and a verdict
 ``converged = |fine - default| <= CONVERGED_RTOL * |fine|`` (with an absolute floor of 1e-12
 for values that are zero). The dead-zone heights are quantised by the cell height H / nz.
 
@@ -82,11 +84,12 @@ SAVE_EVERY = T / 32
 T_END_TINY = T / 16
 WINDOW_TINY = T / 32
 SAVE_EVERY_TINY = T / 128
-DEAD_FRACTIONS = (0.05, 0.005)
+DEAD_FRACTIONS = (0.05, 0.005, 0.0005)
 CONVERGED_RTOL = 0.05
-OBSERVABLES = ("dead_zone_height_cm", "dead_zone_height_cm_0.5pct", "dead_fraction",
-               "dead_fraction_0.5pct", "wall_force_N", "friction_limit_N", "force_ratio",
-               "centre_eps", "mean_speed_over_v0", "max_speed_over_v0")
+OBSERVABLES = ("dead_zone_height_cm", "dead_zone_height_cm_0.5pct", "dead_zone_height_cm_0.05pct",
+               "dead_fraction", "dead_fraction_0.5pct", "dead_fraction_0.05pct",
+               "wall_force_N", "friction_limit_N", "force_ratio", "centre_eps",
+               "centre_eps_change", "mean_speed_over_v0", "max_speed_over_v0")
 #: the observables of the issue (the others are auxiliary)
 HEADLINE = ("dead_zone_height_cm", "wall_force_N", "force_ratio", "centre_eps")
 
@@ -170,6 +173,7 @@ def observables(sim: Simulation, times: np.ndarray, data: np.ndarray, window: fl
     out["centre_cell"] = list(ic)
     out["centre_eps"] = float(np.mean(data[in_win, 0][:, ic[0], ic[1], ic[2]]))
     out["centre_eps_t0"] = float(data[0, 0][ic])
+    out["centre_eps_change"] = out["centre_eps"] - out["centre_eps_t0"]
     speed = np.sqrt(np.sum(data[in_win, 1:4] ** 2, axis=1))
     out["mean_speed_over_v0"] = float(np.mean(speed)) / v0
     out["max_speed_over_v0"] = float(np.max(speed)) / v0
@@ -216,6 +220,17 @@ def _rel(value, ref) -> float:
     return (value - ref) / abs(ref)
 
 
+def _refined(finer, coarser) -> float:
+    """Change on refinement, relative to the finer grid's value: (finer - coarser) / |finer|."""
+    if not (math.isfinite(finer) and math.isfinite(coarser)):
+        return math.nan
+    if finer == coarser:
+        return 0.0
+    if finer == 0:
+        return math.inf
+    return (finer - coarser) / abs(finer)
+
+
 def grid_convergence(rows: list[dict], default_grid) -> dict:
     """Per observable: changes coarse -> default and default -> fine, and the verdict."""
     ok = [r for r in rows if r["ok"]]
@@ -229,10 +244,10 @@ def grid_convergence(rows: list[dict], default_grid) -> dict:
         vals = [r["observables"][name] for r in ok]
         res = {"values": vals}
         if i > 0:
-            res["change_coarse_to_default"] = _rel(vals[i - 1], vals[i])
+            res["change_coarse_to_default"] = _refined(vals[i], vals[i - 1])
         if i + 1 < len(vals):
             fine, mid = vals[i + 1], vals[i]
-            res["change_default_to_fine"] = _rel(mid, fine)
+            res["change_default_to_fine"] = _refined(fine, mid)
             res["converged"] = bool(abs(fine - mid) <= CONVERGED_RTOL * abs(fine) + 1e-12)
         out[name] = res
     return out
@@ -305,7 +320,7 @@ def _pct(x) -> str:
 
 
 def print_table(results: dict) -> None:
-    head = (f"{'parameter':<9} {'run':<16} {'wall_s':>7} {'dz 5% cm':>8} {'dz .5%':>7} "
+    head = (f"{'parameter':<9} {'run':<16} {'wall_s':>7} {'dz 5% cm':>8} {'dead .5%':>8} "
             f"{'F_wall N':>9} {'F_lim N':>9} {'F/Flim':>7} {'eps_c':>7} {'<|v|>/v0':>9} "
             f"| {'d dz%':>8} {'d F%':>8} {'d eps%':>8} {'d <v>%':>8}")
     print(head)
@@ -318,7 +333,7 @@ def print_table(results: dict) -> None:
             o, rc = r["observables"], r.get("relative_change", {})
             print(f"{param:<9} {r['label'] + (' *' if r['default'] else ''):<16} "
                   f"{r['wall_s']:7.1f} {o['dead_zone_height_cm']:8.3f} "
-                  f"{o['dead_zone_height_cm_0.5pct']:7.3f} {o['wall_force_N']:9.4f} "
+                  f"{o['dead_fraction_0.5pct']:8.4f} {o['wall_force_N']:9.4f} "
                   f"{o['friction_limit_N']:9.4f} {o['force_ratio']:7.4f} {o['centre_eps']:7.4f} "
                   f"{o['mean_speed_over_v0']:9.2e} | {_pct(rc.get('dead_zone_height_cm'))} "
                   f"{_pct(rc.get('wall_force_N'))} {_pct(rc.get('centre_eps'))} "
@@ -339,14 +354,18 @@ def plot(results: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows_spec = (("dead-zone height (cm)", ("dead_zone_height_cm", "dead_zone_height_cm_0.5pct"),
-                  ("|v| < 5 % v0", "|v| < 0.5 % v0")),
+    thr = ("|v| < 5 % v0", "|v| < 0.5 % v0", "|v| < 0.05 % v0")
+    rows_spec = (("dead-zone height (cm)", ("dead_zone_height_cm", "dead_zone_height_cm_0.5pct",
+                                            "dead_zone_height_cm_0.05pct"), thr),
+                 ("dead fraction of cells", ("dead_fraction", "dead_fraction_0.5pct",
+                                             "dead_fraction_0.05pct"), thr),
                  ("wall force (N)", ("wall_force_N", "friction_limit_N"),
                   ("wall force", "sum P sin(phi) dA")),
+                 ("wall force / limit", ("force_ratio",), ("ratio",)),
                  ("centre eps", ("centre_eps",), ("centre eps",)),
                  ("mean |v| / v0", ("mean_speed_over_v0",), ("mean |v| / v0",)))
     params = list(results["parameters"])
-    fig, axes = plt.subplots(len(rows_spec), len(params), figsize=(4.2 * len(params), 10),
+    fig, axes = plt.subplots(len(rows_spec), len(params), figsize=(4.2 * len(params), 14),
                              squeeze=False)
     for j, param in enumerate(params):
         runs = [r for r in results["parameters"][param]["runs"] if r["ok"]]
@@ -360,7 +379,7 @@ def plot(results: dict, path: Path) -> None:
             xl, labels = "cells", None
         for i, (ylabel, keys, names) in enumerate(rows_spec):
             ax = axes[i][j]
-            for k, name, mk in zip(keys, names, ("o-", "s--")):
+            for k, name, mk in zip(keys, names, ("o-", "s--", "^:")):
                 ys = [r["observables"][k] for r in runs]
                 ax.plot(xs, ys, mk, label=name)
                 for x, y, r in zip(xs, ys, runs):
