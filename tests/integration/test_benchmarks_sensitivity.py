@@ -57,8 +57,10 @@ def test_sensitivity_tiny_json(data):
 def test_wall_force_stays_at_or_below_the_frictional_limit(data):
     """The shear stress of the frictional law, 2 mu D_xy with mu = P sin^2(phi) / q and
     q >= 2 sin(phi) sqrt(J2) >= 2 sin(phi) |D_xy|, is at most P sin(phi): the moving walls can
-    pass on at most sum P sin(phi) dA (a wrong invariant or a missing sin would break this),
-    and with the walls sliding under the powder they pass on a good part of it."""
+    pass on at most sum P sin(phi) dA. With sin(phi) in mu instead of sin^2(phi) (the paper's
+    printed yield function) the ratio would be near 1 / sin(phi) = 2. The walls slide under
+    the powder at yield, so they pass on most of the limit (0.87-0.92 in tiny mode, 0.97-0.99
+    in the full run)."""
     for r in _runs(data):
         o = r["observables"]
         assert o["force_ratio_max"] <= 1.05, r["label"]
