@@ -26,6 +26,7 @@ sparse products, checked in the tests against the fused kernel itself.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -75,6 +76,8 @@ class PressureOperators:
         self.shape = tuple(int(n) for n in shape)
         self.n_cells = int(np.prod(self.shape))
         dx = np.asarray(dx, dtype=float)
+        self.dx = dx
+        self.periodic = np.array([bc_kind[2 * a] == BC_PERIODIC for a in range(3)])
         self._avg_m, self._avg_g, self._diff = [], [], []
         for a in range(3):
             avg_m, avg_g, diff = _one_d(self.shape[a], bc_kind[2 * a] == BC_PERIODIC)
@@ -94,34 +97,120 @@ class PressureOperators:
     def grad_div(self, eps: np.ndarray, stiffness: np.ndarray, coef: float) -> "GradDiv":
         """The operator ``coef * G(P' D(.))`` of a velocity, with ``P' = stiffness`` (Pa)
         per cell and ``coef = dt^2 / rho_s``; see :class:`GradDiv`."""
-        return GradDiv(self.G, self.divergence(eps), np.asarray(stiffness, float).ravel() * coef)
+        return GradDiv(self, eps, np.asarray(stiffness, float) * coef)
+
+
+@numba.njit(inline="always", cache=True)
+def _neighbours(i, n, periodic):
+    """(lower, upper) neighbour of cell i on an axis of n cells; -1 beyond a wall."""
+    lo = i - 1
+    hi = i + 1
+    if lo < 0:
+        lo = n - 1 if periodic else -1
+    if hi >= n:
+        hi = 0 if periodic else -1
+    return lo, hi
+
+
+@numba.njit(cache=True, parallel=True)
+def grad_div_apply(v, eps, k, dx, periodic, q, out):
+    """``out = G(k D(v))`` (fused; ``q`` is work space of eps's shape).
+
+    Args:
+        v: velocity (3, nx, ny, nz) (m/s)
+        eps: volume fraction (nx, ny, nz) at which D's face fractions are taken
+        k: per-cell weight (nx, ny, nz), e.g. ``theta^2 dt^2 P' / rho_s`` (m^2)
+        dx: cell sizes (m)
+        periodic: (3,) booleans, axis periodic or not
+    """
+    n = eps.shape
+    for i_ in numba.prange(n[0]):
+        i = np.int64(i_)
+        for j in range(n[1]):
+            for m in range(n[2]):
+                div = 0.0
+                for a in range(3):
+                    lo, hi = _neighbours(i if a == 0 else (j if a == 1 else m), n[a], periodic[a])
+                    flux_hi = 0.0
+                    flux_lo = 0.0
+                    if a == 0:
+                        if hi >= 0:
+                            flux_hi = 0.25 * (eps[i, j, m] + eps[hi, j, m]) * (v[0, i, j, m] + v[0, hi, j, m])
+                        if lo >= 0:
+                            flux_lo = 0.25 * (eps[i, j, m] + eps[lo, j, m]) * (v[0, i, j, m] + v[0, lo, j, m])
+                    elif a == 1:
+                        if hi >= 0:
+                            flux_hi = 0.25 * (eps[i, j, m] + eps[i, hi, m]) * (v[1, i, j, m] + v[1, i, hi, m])
+                        if lo >= 0:
+                            flux_lo = 0.25 * (eps[i, j, m] + eps[i, lo, m]) * (v[1, i, j, m] + v[1, i, lo, m])
+                    else:
+                        if hi >= 0:
+                            flux_hi = 0.25 * (eps[i, j, m] + eps[i, j, hi]) * (v[2, i, j, m] + v[2, i, j, hi])
+                        if lo >= 0:
+                            flux_lo = 0.25 * (eps[i, j, m] + eps[i, j, lo]) * (v[2, i, j, m] + v[2, i, j, lo])
+                    div += (flux_hi - flux_lo) / dx[a]
+                q[i, j, m] = k[i, j, m] * div
+    for i_ in numba.prange(n[0]):
+        i = np.int64(i_)
+        for j in range(n[1]):
+            for m in range(n[2]):
+                for a in range(3):
+                    lo, hi = _neighbours(i if a == 0 else (j if a == 1 else m), n[a], periodic[a])
+                    if a == 0:
+                        q_hi = q[hi, j, m] if hi >= 0 else q[i, j, m]
+                        q_lo = q[lo, j, m] if lo >= 0 else q[i, j, m]
+                    elif a == 1:
+                        q_hi = q[i, hi, m] if hi >= 0 else q[i, j, m]
+                        q_lo = q[i, lo, m] if lo >= 0 else q[i, j, m]
+                    else:
+                        q_hi = q[i, j, hi] if hi >= 0 else q[i, j, m]
+                        q_lo = q[i, j, lo] if lo >= 0 else q[i, j, m]
+                    out[a, i, j, m] = 0.5 * (q_hi - q_lo) / dx[a]
+    return out
 
 
 class GradDiv:
     """``y -> G(k D(y))`` with the per-cell weight ``k = coef * P'`` folded in.
 
-    ``apply`` works on the stacked velocity (3 n); ``diagonal_blocks`` are the
-    component-a-on-component-a blocks ``G_a k D_a`` (one sparse matrix per component),
+    ``apply`` (stacked velocity, 3 n) runs the fused numba kernel :func:`grad_div_apply`;
+    ``apply_sparse`` is its scipy twin from the assembled D and G. ``diagonal_blocks`` are
+    the component-a-on-component-a blocks ``G_a k D_a`` (one sparse matrix per component),
     which a preconditioner adds to its compact operator.
     """
 
-    def __init__(self, G, D, k):
-        self.G, self.D, self.k = G, D, k
-        self.n = k.size
+    def __init__(self, ops: PressureOperators, eps, k):
+        self.ops = ops
+        self.shape = ops.shape
+        self.eps = np.ascontiguousarray(eps, dtype=float)
+        self.k = np.ascontiguousarray(k, dtype=float).reshape(self.shape)
+        self.n = self.k.size
+        self._D = None
+        self._q = np.empty(self.shape)
+        self._out = np.empty((3,) + self.shape)
 
-    def scalar(self, y: np.ndarray) -> np.ndarray:
-        """``k D(y)`` per cell: with ``k = (dt^2/rho_s) P'`` this is ``-(dt/rho_s)`` times the
-        pressure change of the step (m^2/s)."""
-        n = self.n
-        return self.k * sum(self.D[a] @ y[a * n:(a + 1) * n] for a in range(3))
+    @property
+    def D(self):
+        if self._D is None:
+            self._D = self.ops.divergence(self.eps)
+        return self._D
 
     def apply(self, y: np.ndarray) -> np.ndarray:
-        q = self.scalar(y)
-        return np.concatenate([self.G[a] @ q for a in range(3)])
+        v = np.ascontiguousarray(y).reshape((3,) + self.shape)
+        grad_div_apply(v, self.eps, self.k, self.ops.dx, self.ops.periodic, self._q, self._out)
+        return self._out.ravel().copy()
+
+    def scalar_sparse(self, y: np.ndarray) -> np.ndarray:
+        """``k D(y)`` per cell from the sparse blocks."""
+        n = self.n
+        return self.k.ravel() * sum(self.D[a] @ y[a * n:(a + 1) * n] for a in range(3))
+
+    def apply_sparse(self, y: np.ndarray) -> np.ndarray:
+        q = self.scalar_sparse(y)
+        return np.concatenate([self.ops.G[a] @ q for a in range(3)])
 
     def diagonal_blocks(self) -> list[sp.csr_matrix]:
-        kd = sp.diags(self.k)
-        return [(self.G[a] @ kd @ self.D[a]).tocsr() for a in range(3)]
+        kd = sp.diags(self.k.ravel())
+        return [(self.ops.G[a] @ kd @ self.D[a]).tocsr() for a in range(3)]
 
 
-__all__ = ["GradDiv", "PressureOperators"]
+__all__ = ["GradDiv", "PressureOperators", "grad_div_apply"]

@@ -164,7 +164,13 @@ class JacobiPreconditioner(Preconditioner):
 
 
 class AMGPreconditioner(Preconditioner):
-    """One V-cycle of classical AMG per velocity component on the compact operator."""
+    """One V-cycle of classical AMG per velocity component on the compact operator.
+
+    pyamg builds the hierarchy (Ruge-Stueben coarsening, classical interpolation); the cycle
+    itself is run here without pyamg's solver loop, which computes residual norms on every
+    call: one symmetric Gauss-Seidel sweep before and after each coarse-grid correction
+    (pyamg's default smoother) and a dense inverse on the coarsest level.
+    """
 
     name = "amg"
 
@@ -174,13 +180,44 @@ class AMGPreconditioner(Preconditioner):
         mats = compact_matrices(eps, self.dx, faces, scale, self.bc_kind)
         if extra is not None:
             mats = [(m + e).tocsr() for m, e in zip(mats, extra)]
-        self.solvers = [pyamg.ruge_stuben_solver(m, max_coarse=200) for m in mats]
-        self.cycles = [ml.aspreconditioner(cycle="V") for ml in self.solvers]
+        self.hierarchies = []
+        for m in mats:
+            ml = pyamg.ruge_stuben_solver(m, max_coarse=200)
+            levels = [(lv.A.tocsr(), lv.P.tocsr(), lv.R.tocsr()) for lv in ml.levels[:-1]]
+            coarse = np.linalg.pinv(ml.levels[-1].A.toarray())
+            self.hierarchies.append((levels, coarse))
         self.setups += 1
+
+    @staticmethod
+    def _gauss_seidel(A, x, b) -> None:
+        from pyamg import amg_core
+
+        n = A.shape[0]
+        amg_core.gauss_seidel(A.indptr, A.indices, A.data, x, b, 0, n, 1)
+        amg_core.gauss_seidel(A.indptr, A.indices, A.data, x, b, n - 1, -1, -1)
+
+    @classmethod
+    def v_cycle(cls, levels, coarse, b: np.ndarray) -> np.ndarray:
+        """One V-cycle for A x = b from x = 0 (A = the finest matrix of ``levels``)."""
+        xs, bs = [], [b]
+        for A, _, R in levels:
+            x = np.zeros_like(bs[-1])
+            cls._gauss_seidel(A, x, bs[-1])
+            xs.append(x)
+            bs.append(R @ (bs[-1] - A @ x))
+        x_c = coarse @ bs[-1]
+        for lvl in range(len(levels) - 1, -1, -1):
+            A, P, _ = levels[lvl]
+            x = xs[lvl]
+            x += P @ x_c
+            cls._gauss_seidel(A, x, bs[lvl])
+            x_c = x
+        return x_c
 
     def apply(self, r):
         n = self.n_cells
-        return np.concatenate([self.cycles[c].matvec(r[c * n:(c + 1) * n]) for c in range(3)])
+        return np.concatenate([self.v_cycle(*self.hierarchies[c], np.ascontiguousarray(r[c * n:(c + 1) * n]))
+                               for c in range(3)])
 
 
 PRECONDITIONERS: dict[str, type[Preconditioner]] = {

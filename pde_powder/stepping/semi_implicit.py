@@ -71,6 +71,12 @@ class SemiImplicitSolver(SolverBase):
             Picard)
         picard_max: most Picard iterations per step (more -> ConvergenceError)
         linear_rtol: relative residual of each GMRES solve
+        implicit_pressure, pressure_theta: the theta scheme of the acoustic pair (module
+            docstring of :mod:`pde_powder.physics.pressure_ops`, ``docs/theory.md``)
+        preconditioner: registered name (:data:`~.preconditioners.PRECONDITIONERS`)
+        rebuild_iters, reuse_steps: an AMG setup is redone when a solve needed more than
+            ``rebuild_iters`` GMRES iterations, or at the first Picard iteration of a step
+            once it is ``reuse_steps`` steps old
         backend: ignored (always the numpy loop around compiled kernels)
     """
 
@@ -80,6 +86,7 @@ class SemiImplicitSolver(SolverBase):
                  picard_max: int = 30, linear_rtol: float = 1e-8, max_halvings: int = 4,
                  anderson: int = 4, implicit_pressure: bool = False,
                  pressure_theta: float = 0.5, preconditioner: str = "amg", rebuild_iters: int = 25,
+                 reuse_steps: int = 5, gmres_restart: int = 20,
                  adaptive: bool = False, tolerance: float = 1e-3, cfl: float = 0.5,
                  v_ref: float = 0.0, dt_max: float = math.inf, dt_min: float = 1e-9,
                  breakpoints: tuple = (), **kwargs):
@@ -95,6 +102,8 @@ class SemiImplicitSolver(SolverBase):
         self.pressure_theta = pressure_theta
         self.preconditioner = preconditioner
         self.rebuild_iters = rebuild_iters
+        self.reuse_steps = reuse_steps
+        self.gmres_restart = gmres_restart
         self.picard_tol = picard_tol
         self.picard_max = picard_max
         self.linear_rtol = linear_rtol
@@ -141,6 +150,9 @@ class SemiImplicitSolver(SolverBase):
         precond = make_preconditioner(self.preconditioner, shape, dx, kind)
         pops = PressureOperators(shape, dx, kind) if implicit_pressure else None
         rebuild_iters = self.rebuild_iters
+        reuse_steps = self.reuse_steps
+        restart = self.gmres_restart
+        age = [0]  # sub-steps since the last preconditioner setup
         stats["retries"] = 0
         stats["precond_setups"] = 0
         stats["picard_failed"] = 0
@@ -165,6 +177,7 @@ class SemiImplicitSolver(SolverBase):
                 advance(state_data, t + h / 2, h / 2, depth + 1)
 
         def sub_step(state_data: np.ndarray, t: float, dt: float, last_resort: bool) -> None:
+            age[0] += 1
             scale = dt / mat[K.MAT_RHO_S]
             eps0, v0 = state_data[0], state_data[1:]
             a_exp = K.evolution_rate(state_data, t, dx, g, mat_exp, kind, par)[1:]
@@ -198,8 +211,14 @@ class SemiImplicitSolver(SolverBase):
                 trial[1:] = x
                 V.face_viscosities(trial, t1, dx, mat, kind, par, *faces)
                 b = rhs0 + scale * V.viscous_force(zeros, t1, dx, kind, par, *faces)
-                if it == 1 or precond.name == "jacobi" or last_count > rebuild_iters:
+                # Jacobi is rebuilt for every Picard iterate (cheap); AMG's setup is reused
+                # across iterates and steps until a solve needs more than rebuild_iters
+                # iterations or it is reuse_steps steps old: a stale hierarchy is still a
+                # good preconditioner while the viscosities change slowly
+                if (precond.name == "jacobi" or last_count > rebuild_iters or not precond.setups
+                        or (it == 1 and age[0] >= reuse_steps)):
                     precond.update(eps0, faces, scale, extra)
+                    age[0] = 0
 
                 def matvec(y):
                     y3 = y.reshape(x.shape)
@@ -215,7 +234,7 @@ class SemiImplicitSolver(SolverBase):
                     count[0] += 1
 
                 A = LinearOperator((n, n), matvec=matvec, dtype=float)
-                sol, info = gmres(A, b.ravel(), x0=x.ravel(), rtol=rtol, atol=0.0, restart=60,
+                sol, info = gmres(A, b.ravel(), x0=x.ravel(), rtol=rtol, atol=0.0, restart=restart,
                                   maxiter=200, M=precond.operator(), callback=callback,
                                   callback_type="pr_norm")
                 last_count = count[0]

@@ -49,23 +49,24 @@ def test_gradient_is_the_kernels_pressure_force(bcs):
         np.testing.assert_allclose(force, ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
 
 
-def test_grad_div_blocks_and_apply_agree():
-    """apply() equals the assembled blocks on each component alone, and the linearised
-    pressure change is P' times the continuity change: the pieces the stepper combines."""
+@pytest.mark.parametrize("bcs", BC_CASES)
+@pytest.mark.parametrize("shape", [(5, 7, 6), (1, 4, 3)])
+def test_fused_grad_div_matches_its_sparse_twin_and_blocks(bcs, shape):
+    """The numba kernel equals G(k D(y)) from the assembled sparse matrices, and the
+    component-on-component blocks equal the operator applied to one component alone."""
     rng = np.random.default_rng(13)
-    state = _random_state(rng)
-    bc_kind, _ = _boundaries(BC_CASES[0])
-    ops = PressureOperators(state.shape[1:], DX, bc_kind)
-    k = 1.0 + rng.random(state.shape[1:])
+    state = _random_state(rng, shape)
+    bc_kind, _ = _boundaries(bcs)
+    ops = PressureOperators(shape, DX, bc_kind)
+    k = 1.0 + rng.random(shape)
     gd = ops.grad_div(state[0], k, 2.0)
-    blocks = gd.diagonal_blocks()
+    y = rng.standard_normal(3 * state[0].size)
+    ref = gd.apply_sparse(y)
+    np.testing.assert_allclose(gd.apply(y), ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
     n = state[0].size
+    blocks = gd.diagonal_blocks()
     for a in range(3):
-        y = np.zeros(3 * n)
-        y[a * n:(a + 1) * n] = rng.standard_normal(n)
-        np.testing.assert_allclose(gd.apply(y)[a * n:(a + 1) * n], blocks[a] @ y[a * n:(a + 1) * n],
-                                   rtol=1e-12, atol=1e-12)
-    y = state[1:].ravel()
-    D = ops.divergence(state[0])
-    np.testing.assert_allclose(gd.scalar(y), 2.0 * k.ravel() * sum(D[a] @ y[a * n:(a + 1) * n]
-                                                                  for a in range(3)))
+        ya = np.zeros(3 * n)
+        ya[a * n:(a + 1) * n] = y[a * n:(a + 1) * n]
+        np.testing.assert_allclose(gd.apply(ya)[a * n:(a + 1) * n], blocks[a] @ ya[a * n:(a + 1) * n],
+                                   rtol=1e-11, atol=1e-11 * np.abs(ref).max())
