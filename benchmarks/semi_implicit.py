@@ -7,7 +7,8 @@ Cases, side by side in one run:
 * ``glycerin-box`` [6,24,10] to T/4 and ``paper-box`` with the viscosity cap
   (mu_cap = 100 Pa s) [3,16,5] to T/16: explicit steppers can run these, so every explicit
   stepper runs at its automatic step (the best explicit one is the fastest stable one) and
-  the semi-implicit stepper (implicit pressure) at fixed steps dt_auto * 2^k, k = -4..3;
+  the semi-implicit stepper (implicit pressure, theta = 1/2) at fixed steps dt_auto * 2^k,
+  k = -4..3 (dt_auto: half the advective limit of the wall speed);
   errors are max|v - v_ref| / v0 of the final state against runge-kutta at a quarter of its
   automatic step. Reported: the largest semi-implicit step that stays stable (finite, eps in
   range, max|v| <= 2 v0) as a multiple of the explicit limit min(viscous, acoustic), and the
@@ -15,9 +16,12 @@ Cases, side by side in one run:
   cheapest run with error <= that; if none, the first-order extrapolation from the most
   accurate run, marked as such).
 * ``paper-box`` uncapped [5,40,9], one period: no explicit run is possible (viscous limit
-  ~2e-8 s); the semi-implicit adaptive run (tolerance 1e-2, the scene default) is timed and
-  compared with the same run at tolerance 1e-3, and the explicit time is projected as (steps needed at runge-kutta's limit) x (measured cost of an RK4 step on
-  the same grid).
+  ~2e-8 s); the semi-implicit adaptive run (the scene default: tolerance 1e-3, implicit
+  pressure) is timed and compared with a reference (explicit forward-backward pressure,
+  steps capped at twice the acoustic limit, Picard to 1e-4), with the explicit-pressure run
+  at the default Picard tolerance and with the implicit one at tolerance 1e-2; the RK4 time is
+  projected as (steps needed at runge-kutta's limit) x (measured cost of an RK4 step on the
+  same grid).
 
 Wall times are medians of repeats after an untimed warm-up (numba compile time is reported
 apart as first run minus median). Writes ``semi_implicit.json`` and ``semi_implicit.png``.
@@ -56,6 +60,8 @@ def _scene(case, stepper, tiny, dt=None, extra=()):
     ov = [f"grid.cells={_fmt_list(grid)}", f"run.t_end={t_end!r}", f"run.save_every={t_end!r}",
           f'run.stepper="{stepper}"', "run.adaptive=false", "diagnostics.progress=false",
           *spec["overrides"], *extra]
+    if stepper == "semi-implicit":
+        ov.append('run.pressure="implicit"')
     if dt is not None:
         ov.append(f"run.dt={float(dt)!r}")
     return load_scene(case, ov)
@@ -163,18 +169,26 @@ def bench_uncapped(tiny):
     t_end = T / 16 if tiny else T
     ov = ['material={kind="powder"}', f"grid.cells={_fmt_list(grid)}", f"run.t_end={t_end!r}",
           f"run.save_every={t_end / 4!r}", 'run.stepper="semi-implicit"', "run.adaptive=true",
-          "run.tolerance=1e-2", "diagnostics.progress=false"]
+          "diagnostics.progress=false"]
+
+    def variant(*extra):
+        return _run_sim(Simulation(load_scene("paper-box", ov + list(extra)), progress=False))
+
     sim = Simulation(load_scene("paper-box", ov), progress=False)
-    r = _run_sim(sim)
+    r = _run_sim(sim)  # the scene default: implicit pressure, tolerance 1e-3
     info = r.get("info") or {}
-    # accuracy of the default tolerance: against the same run at a tenth of it
-    ref = _run_sim(Simulation(load_scene("paper-box", ov[:-2] + [
-        "run.tolerance=1e-3", "diagnostics.progress=false"]), progress=False))
-    if r["stable"] and ref["stable"]:
-        dv = float(np.abs(r["v"] - ref["v"]).max())
-        vmax_ref = float(np.abs(ref["v"]).max())
-    else:
-        dv = vmax_ref = math.nan
+    # the reference: explicit (forward-backward) pressure, steps capped at twice the acoustic
+    # limit, tolerance 1e-3 and Picard iterations to 1e-4
+    ref = variant('run.pressure="explicit"', "run.picard_tol=1e-4")
+    others = {"explicit_pressure": variant('run.pressure="explicit"'),
+              "implicit_tolerance_1e-2": variant("run.tolerance=1e-2")}
+    vmax_ref = float(np.abs(ref["v"]).max()) if ref["stable"] else math.nan
+
+    def diff(x):
+        return (float(np.abs(x["v"] - ref["v"]).max()) / vmax_ref
+                if x["stable"] and ref["stable"] else math.nan)
+
+    dv = diff(r) * vmax_ref
     rk_spec = STEPPERS["runge-kutta"]
     dt_rk = choose_dt(sim.limits, rk_spec, 0.5)
     n_probe = 10
@@ -197,7 +211,14 @@ def bench_uncapped(tiny):
             "speedup_projected": per_step * steps_needed / r["wall_s"] if r["stable"] else math.nan,
             "picard_total": info.get("picard_total"), "gmres_total": info.get("gmres_total"),
             "picard_unconverged": info.get("picard_unconverged"),
-            "ref_tolerance_1e-3_wall_s": ref["wall_s"],
+            "ref_wall_s": ref["wall_s"],
+            "ref": "explicit pressure, tolerance 1e-3, picard_tol 1e-4",
+            "variants": {name: {"wall_s": x["wall_s"], "stable": x["stable"],
+                                "steps": (x.get("info") or {}).get("steps"),
+                                "diff_to_ref_over_max_v_ref": diff(x)}
+                         for name, x in others.items()},
+            "speedup_implicit_over_explicit_pressure":
+                others["explicit_pressure"]["wall_s"] / r["wall_s"] if r["stable"] else math.nan,
             "diff_to_ref_over_v0": dv / V0, "diff_to_ref_over_max_v_ref": dv / vmax_ref,
             "max_v_ref_over_v0": vmax_ref / V0}
 
@@ -250,9 +271,12 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
     print(f"paper-box uncapped {u['grid']}: semi-implicit {u['semi_wall_s']:.3g} s, "
           f"{u['semi_steps']} steps, mean step {u['semi_mean_dt_over_explicit_limit']:.3g} x "
           f"viscous limit; RK4 projected {u['rk4_projected_wall_s']:.3g} s "
-          f"(speed-up {u['speedup_projected']:.3g}); difference to tolerance 1e-3: "
-          f"{u['diff_to_ref_over_v0']:.3g} v0 = {u['diff_to_ref_over_max_v_ref']:.3g} of its "
-          f"max |v|")
+          f"(speed-up {u['speedup_projected']:.3g}); difference to the reference "
+          f"({u['ref']}, {u['ref_wall_s']:.3g} s): {u['diff_to_ref_over_v0']:.3g} v0 = "
+          f"{u['diff_to_ref_over_max_v_ref']:.3g} of its max |v|")
+    for name, x in u["variants"].items():
+        print(f"  {name}: {x['wall_s']:.3g} s, {x['steps']} steps, difference "
+              f"{x['diff_to_ref_over_max_v_ref']:.3g} of max |v_ref|")
     path = out_dir / "semi_implicit.json"
     path.write_text(json.dumps(_json_safe(results), indent=2), encoding="utf-8")
     plot(results, out_dir / "semi_implicit.png")

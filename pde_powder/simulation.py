@@ -227,8 +227,11 @@ class Simulation:
                               else self.planes.transformation)
             ordered.append(storage.tracker(run.save_every, transformation=transformation))
         ordered.extend(extra_trackers)
+        adaptive_semi = run.adaptive and self.stepper.name == "semi-implicit"
         if self.progress:
-            ordered.append(ProgressTracker(interrupts=max(run.t_end / 200, interval)))
+            # adaptive steps land on every tracker time: a finer progress bar would cap them
+            ordered.append(ProgressTracker(
+                interrupts=interval if adaptive_semi else max(run.t_end / 200, interval)))
 
         solver = make_solver(self.stepper, self.pde, backend=run.backend,
                              adaptive=run.adaptive, tolerance=run.tolerance,
@@ -249,10 +252,12 @@ class Simulation:
         final = None
         try:
             dt_first = self.dt
-            if run.adaptive and self.stepper.name == "semi-implicit":
+            if adaptive_semi:
                 # py-pde fires trackers within half of this first step of their times; the
-                # controller lands on them exactly and grows the step from here
-                dt_first = min(self.dt, 1e-3 * interval)
+                # controller lands on them exactly and grows the step from here. The walls
+                # start impulsively: a first step of a hundredth of the acoustic limit lets
+                # the first Picard iterations converge (larger ones fail and are halved)
+                dt_first = min(self.dt, 1e-3 * interval, 1e-2 * self.limits["acoustic"])
             final = controller.run(state, dt=dt_first)
         except ConvergenceError as exc:
             # the semi-implicit stepper gave up (Picard/GMRES/step control): an unstable run

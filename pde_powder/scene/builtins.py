@@ -47,9 +47,9 @@ _SCENES: dict[str, dict] = {
             "T = 1.76 s; x = 0, x = W and the floor z = 0 are no-slip, the top z = H is a flat, "
             "shear-free free surface. Starts at rest from the hydrostatic eps profile and runs "
             "two periods with the paper's uncapped viscosity, stepped by the semi-implicit "
-            "stepper (implicit viscous stress, adaptive step bound by the acoustic limit: the "
-            "explicit viscous step limit is about 2e-8 s on this grid, its steps are about "
-            "1e-4 to 7e-4 s)."
+            "stepper (implicit viscous stress and implicit, linearised pressure, adaptive step: "
+            "the explicit viscous step limit is about 2e-8 s and the acoustic one about 4e-4 s "
+            "on this grid; its steps reach 1e-2 s)."
         ),
         "gravity": [0.0, 0.0, -9.81],
         "box": {"size": [W, L, H]},
@@ -58,8 +58,11 @@ _SCENES: dict[str, dict] = {
         "walls": _device_walls(),
         "initial": {"kind": "hydrostatic"},
         "run": {"t_end": 2 * T, "save_every": T / 16, "stepper": "semi-implicit",
-                "adaptive": True, "tolerance": 1e-2, "cfl": 0.5},
-        "diagnostics": {"trackers": list(_DEVICE_TRACKERS)},
+                "adaptive": True, "tolerance": 1e-3, "cfl": 0.5,
+                "pressure": "implicit"},
+        # diagnostics at every stored state: adaptive steps land on every tracker time, so
+        # a finer interval would cap the steps
+        "diagnostics": {"trackers": list(_DEVICE_TRACKERS), "every": T / 16},
     },
     "glycerin-box": {
         "name": "glycerin-box",

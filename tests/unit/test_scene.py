@@ -87,7 +87,7 @@ def test_paper_box_contents():
     assert s.grid.cells == (5, 40, 9)
     # the paper's uncapped viscosity, stepped semi-implicitly (spec section 2, issue 4)
     assert isinstance(s.material, PowderMaterial) and s.material.mu_cap is None
-    assert s.run.stepper == "semi-implicit" and s.run.adaptive and s.run.pressure == "explicit"
+    assert s.run.stepper == "semi-implicit" and s.run.adaptive and s.run.pressure == "implicit"
     assert "uncapped" in s.description
     assert [s.walls[k].kind for k in WALL_SIDES] == [
         "no_slip", "no_slip", "moving", "moving", "no_slip", "free_surface"]

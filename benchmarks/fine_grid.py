@@ -1,0 +1,108 @@
+"""``paper-box`` on a fine grid for two wall periods: wall time and solver effort.
+
+``python -m benchmarks fine_grid [--tiny]``
+
+Full: the scene's default run (uncapped powder, adaptive ``semi-implicit`` stepper with the
+implicit pressure, tolerance 1e-2, two periods 2T = 3.52 s) on 14 x 112 x 26 cells (2 mm,
+the issue's grid), once, with the numba threads the machine has; measured on the 2-core
+machine it takes tens of minutes (see ``docs/benchmarks.md``), so it is not part of CI.
+Tiny (the CI test): 3 x 16 x 5 cells for T/16. ``FINE_GRID_CELLS`` / ``FINE_GRID_T_END``
+in the environment override the grid (e.g. ``[28,224,51]``, the paper's 1 mm) and the end
+time (s).
+
+Reported: wall time of the run and, apart, the warm-up (numba compile + first steps on a
+tiny grid), steps, accepted step range, Picard and GMRES totals, rejected steps, steps
+accepted at the last halving, mass drift, and the device's observables at the end (x force
+on the moving walls, max |v| / v0, centre eps). Writes ``fine_grid.json`` and
+``fine_grid.png`` (the accepted step sizes over time).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pde_powder.scene import load_scene
+from pde_powder.scene.builtins import T, V0
+from pde_powder.simulation import Simulation
+
+from .stepper_comparison import _fmt_list, _json_safe, machine_info
+
+FULL = {"grid": [14, 112, 26], "t_end": 2 * T}
+TINY = {"grid": [3, 16, 5], "t_end": T / 16}
+TRACKERS = 'diagnostics.trackers=["mass_drift","max_speed","wall_force","instability_guard"]'
+
+
+def _scene(grid, t_end):
+    return load_scene("paper-box", [f"grid.cells={_fmt_list(grid)}", f"run.t_end={t_end!r}",
+                                    f"run.save_every={min(T / 16, t_end)!r}", TRACKERS,
+                                    "diagnostics.progress=false"])
+
+
+def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
+    """Run the case; returns the dict written to ``fine_grid.json``."""
+    spec = dict(TINY if tiny else FULL)
+    if not tiny and os.environ.get("FINE_GRID_CELLS"):
+        spec["grid"] = json.loads(os.environ["FINE_GRID_CELLS"])
+    if not tiny and os.environ.get("FINE_GRID_T_END"):
+        spec["t_end"] = float(os.environ["FINE_GRID_T_END"])
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    Simulation(_scene([2, 6, 3], T / 256), progress=False).run()  # compile (cached on disk)
+    warm_up = time.perf_counter() - t0
+    sim = Simulation(_scene(spec["grid"], spec["t_end"]), progress=False)
+    res = sim.run()
+    st = res.info["solver"]["semi_implicit"]
+    wf = res.trackers["wall_force"].values[-1]
+    centre = tuple(n // 2 for n in sim.grid.shape)
+    hist = st["history"]
+    out = {
+        "benchmark": "fine_grid", "tiny": bool(tiny), "machine": machine_info(),
+        "grid": spec["grid"], "cells": int(np.prod(spec["grid"])),
+        "cell_size_mm": [1e3 * d for d in sim.grid.discretization], "t_end_s": spec["t_end"],
+        "threads": sim.threads, "warm_up_s": warm_up, "wall_s": res.wall_time,
+        "steps": st["steps"], "rejected": st["rejected"], "dt_min_s": st["dt_min_used"],
+        "dt_max_s": st["dt_max_used"], "picard_total": st["picard_total"],
+        "gmres_total": st["gmres_total"], "picard_unconverged": st["picard_unconverged"],
+        "retries": st["retries"], "precond_setups": st["precond_setups"],
+        "limits_s": sim.limits, "mass_drift": res.trackers["mass_drift"].values[-1],
+        "max_speed_over_v0": float(np.sqrt((res.state.data[1:] ** 2).sum(axis=0)).max()) / V0,
+        "wall_force_x_N": {side: wf[side][0] for side in ("y_lo", "y_hi")},
+        "centre_eps": float(res.state.data[(0,) + centre]),
+        "history": [list(h) for h in hist],
+    }
+    out["wall_min"] = out["wall_s"] / 60
+    print(f"paper-box {spec['grid']} to t = {spec['t_end']:.4g} s: {out['wall_s']:.1f} s "
+          f"({out['wall_min']:.2f} min; warm-up {warm_up:.1f} s, {sim.threads} threads), "
+          f"{out['steps']} steps (dt {out['dt_min_s']:.2e}..{out['dt_max_s']:.2e} s), "
+          f"{out['picard_total']} Picard / {out['gmres_total']} GMRES iterations, "
+          f"mass drift {out['mass_drift']:.2e}")
+    path = out_dir / "fine_grid.json"
+    path.write_text(json.dumps(_json_safe(out), indent=2), encoding="utf-8")
+    plot(out, out_dir / "fine_grid.png")
+    return out
+
+
+def plot(out: dict, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    h = np.array([row for row in out["history"] if row[2] > 0], dtype=float)
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    if len(h):
+        ax.semilogy(h[:, 0], h[:, 1], ".", ms=3)
+    ax.axhline(out["limits_s"]["acoustic"], color="0.5", ls=":", label="acoustic limit (t = 0)")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("step tried (s), Picard converged")
+    ax.set_title(f"paper-box {out['grid']}: {out['wall_s']:.0f} s wall, {out['steps']} steps")
+    ax.legend(fontsize=7)
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
