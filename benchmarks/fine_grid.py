@@ -30,7 +30,8 @@ from pde_powder.scene import load_scene
 from pde_powder.scene.builtins import T, V0
 from pde_powder.simulation import Simulation
 
-from .stepper_comparison import _fmt_list, _json_safe, machine_info
+from ._common import finish
+from .stepper_comparison import _fmt_list, machine_info
 
 FULL = {"grid": [14, 112, 26], "t_end": 2 * T}
 TINY = {"grid": [3, 16, 5], "t_end": T / 16}
@@ -82,10 +83,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
           f"{out['steps']} steps (dt {out['dt_min_s']:.2e}..{out['dt_max_s']:.2e} s), "
           f"{out['picard_total']} Picard / {out['gmres_total']} GMRES iterations, "
           f"mass drift {out['mass_drift']:.2e}")
-    path = out_dir / "fine_grid.json"
-    path.write_text(json.dumps(_json_safe(out), indent=2), encoding="utf-8")
-    plot(out, out_dir / "fine_grid.png")
-    return out
+    return finish("fine_grid", out, out_dir, plot, t0=t0)
 
 
 def plot(out: dict, path: Path) -> None:

@@ -38,7 +38,6 @@ the table.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import statistics
@@ -51,7 +50,8 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from benchmarks.stepper_comparison import _json_safe, machine_info
+from benchmarks._common import finish
+from benchmarks.stepper_comparison import machine_info
 from pde_powder.physics import fv_kernel as K
 from pde_powder.physics.rate_variants import specialised_rate
 from pde_powder.scene import load_scene
@@ -314,9 +314,4 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
                             "startup_clock": "wall time inside the child process"},
                "cases": cases, "startup": startup,
                "total_s": time.perf_counter() - t0}
-    print_table(results)
-    json_path = out_dir / "reduced_terms.json"
-    json_path.write_text(json.dumps(_json_safe(results), indent=2), encoding="utf-8")
-    plot(results, out_dir / "reduced_terms.png")
-    print(f"wrote {json_path} and {out_dir / 'reduced_terms.png'} ({results['total_s']:.1f} s)")
-    return results
+    return finish("reduced_terms", results, out_dir, plot, print_table)

@@ -37,7 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.stepper_comparison import _json_safe, machine_info
+from benchmarks._common import finish
+from benchmarks.stepper_comparison import machine_info
 
 SCENE = "glycerin-box"
 BASE = (6, 48, 11)
@@ -219,12 +220,4 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
                        "rss_slope_bytes_per_cell": float(
                            np.polyfit(n, [r["peak_rss_bytes"] for r in rows], 1)[0]),
                        "cells_range": max(n) / min(n)}}
-    results["total_s"] = time.perf_counter() - t0
-    # the machine is shared: say how loaded it was
-    results["load_avg_start"], results["load_avg_end"] = load0, list(os.getloadavg())
-    print_table(results)
-    json_path = out_dir / "scaling.json"
-    json_path.write_text(json.dumps(_json_safe(results), indent=2), encoding="utf-8")
-    plot(results, out_dir / "scaling.png")
-    print(f"wrote {json_path} and {out_dir / 'scaling.png'} ({results['total_s']:.1f} s)")
-    return results
+    return finish("scaling", results, out_dir, plot, print_table, t0=t0, load0=load0)

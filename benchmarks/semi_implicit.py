@@ -29,7 +29,6 @@ apart as first run minus median). Writes ``semi_implicit.json`` and ``semi_impli
 
 from __future__ import annotations
 
-import json
 import math
 import statistics
 import time
@@ -42,7 +41,8 @@ from pde_powder.scene.builtins import T, V0
 from pde_powder.simulation import Simulation
 from pde_powder.stepping import STEPPERS, choose_dt
 
-from .stepper_comparison import _fmt_list, _json_safe, machine_info
+from ._common import finish
+from .stepper_comparison import _fmt_list, machine_info
 
 CASES = {
     "glycerin-box": {"grid": [6, 24, 10], "grid_tiny": [3, 8, 4], "t_end": T / 4,
@@ -277,8 +277,4 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
     for name, x in u["variants"].items():
         print(f"  {name}: {x['wall_s']:.3g} s, {x['steps']} steps, difference "
               f"{x['diff_to_ref_over_max_v_ref']:.3g} of max |v_ref|")
-    path = out_dir / "semi_implicit.json"
-    path.write_text(json.dumps(_json_safe(results), indent=2), encoding="utf-8")
-    plot(results, out_dir / "semi_implicit.png")
-    print(f"wrote {path} ({results['total_s']:.0f} s)")
-    return results
+    return finish("semi_implicit", results, out_dir, plot)

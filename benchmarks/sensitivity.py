@@ -48,7 +48,6 @@ Writes ``sensitivity.json`` and ``sensitivity.png`` into ``out_dir`` and prints 
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import time
@@ -59,7 +58,8 @@ import numpy as np
 from pde import MemoryStorage
 from pde.solvers.base import ConvergenceError
 
-from benchmarks.stepper_comparison import _json_safe, machine_info
+from benchmarks._common import finish
+from benchmarks.stepper_comparison import machine_info
 from pde_powder.diagnostics import SimulationUnstable
 from pde_powder.diagnostics.reductions import wall_forces
 from pde_powder.physics.rheology import pressure_np
@@ -305,14 +305,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
     results["grid_convergence"] = grid_convergence(results["parameters"]["grid"]["runs"],
                                                    default_grid)
     results["n_runs"] = len(cache)
-    results["total_s"] = time.perf_counter() - t0
-    results["load_avg_start"], results["load_avg_end"] = load0, list(os.getloadavg())
-    print_table(results)
-    json_path = out_dir / "sensitivity.json"
-    json_path.write_text(json.dumps(_json_safe(results), indent=2), encoding="utf-8")
-    plot(results, out_dir / "sensitivity.png")
-    print(f"wrote {json_path} and {out_dir / 'sensitivity.png'} ({results['total_s']:.1f} s)")
-    return results
+    return finish("sensitivity", results, out_dir, plot, print_table, t0=t0, load0=load0)
 
 
 def _pct(x) -> str:

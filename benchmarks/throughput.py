@@ -48,7 +48,6 @@ Writes ``throughput.json`` and ``throughput.png`` into ``out_dir`` and prints a 
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import statistics
@@ -60,7 +59,8 @@ import numpy as np
 import pde
 from pde.backends.numba.utils import numba_dict
 
-from benchmarks.stepper_comparison import _json_safe, machine_info
+from benchmarks._common import finish
+from benchmarks.stepper_comparison import machine_info
 from pde_powder.model.powder_pde import PYPDE_SIDE, SIDES, PowderFlowPDE, make_grid
 from pde_powder.physics import fv_kernel as K
 from pde_powder.physics.rheology import (
@@ -445,12 +445,4 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
         "met": all(r["fused_fraction_of_bound"] >= 0.5 and r["fused_over_stock_speed"] > 1.0
                    for r in big),
     }
-    results["total_s"] = time.perf_counter() - t0
-    # the machine is shared: say how loaded it was
-    results["load_avg_start"], results["load_avg_end"] = load0, list(os.getloadavg())
-    print_table(results)
-    json_path = out_dir / "throughput.json"
-    json_path.write_text(json.dumps(_json_safe(results), indent=2), encoding="utf-8")
-    plot(results, out_dir / "throughput.png")
-    print(f"wrote {json_path} and {out_dir / 'throughput.png'} ({results['total_s']:.1f} s)")
-    return results
+    return finish("throughput", results, out_dir, plot, print_table, t0=t0, load0=load0)

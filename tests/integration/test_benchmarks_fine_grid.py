@@ -1,0 +1,30 @@
+"""The fine-grid benchmark in tiny mode: files, finite numbers, mass conserved, steps far
+above the explicit viscous limit and the antiphase walls' opposite forces (no timing
+assertions)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+
+def test_fine_grid_tiny(tmp_path):
+    from benchmarks import fine_grid
+
+    out = fine_grid.run(tiny=True, out_dir=tmp_path)
+    data = json.loads((tmp_path / "fine_grid.json").read_text())
+    assert (tmp_path / "fine_grid.png").read_bytes()[:4] == b"\x89PNG"
+    assert data["grid"] == fine_grid.TINY["grid"]
+    for key in ("wall_s", "warm_up_s", "dt_min_s", "dt_max_s", "centre_eps", "max_speed_over_v0"):
+        assert math.isfinite(data[key]) and data[key] > 0, key
+    assert data["steps"] > 0 and data["picard_total"] >= data["steps"]
+    assert abs(data["mass_drift"]) < 1e-12
+    # steps far above the explicit viscous limit (the point of the stepper)
+    assert data["dt_max_s"] > 100 * data["limits_s"]["viscous"]
+    # the walls slide in antiphase: opposite x forces; the powder moves slower than the walls
+    fx = data["wall_force_x_N"]
+    assert np.sign(fx["y_lo"]) == -np.sign(fx["y_hi"])
+    assert data["max_speed_over_v0"] < 1.0
+    assert out["history"] and len(out["history"]) >= data["steps"]
