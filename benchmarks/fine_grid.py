@@ -10,7 +10,7 @@ Tiny (the CI test): 3 x 16 x 5 cells for T/16. ``FINE_GRID_CELLS`` / ``FINE_GRID
 in the environment override the grid (e.g. ``[28,224,51]``, the paper's 1 mm) and the end
 time (s).
 
-Reported: wall time of the run and, apart, the warm-up (numba compile + first steps on a
+Progress (simulated time, wall time) is printed at every stored state. Reported: wall time of the run and, apart, the warm-up (numba compile + first steps on a
 tiny grid), steps, accepted step range, Picard and GMRES totals, rejected steps, steps
 accepted at the last halving, mass drift, and the device's observables at the end (x force
 on the moving walls, max |v| / v0, centre eps). Writes ``fine_grid.json`` and
@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from pde.trackers import CallbackTracker
 
 from pde_powder.scene import load_scene
 from pde_powder.scene.builtins import T, V0
@@ -57,7 +58,14 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
     Simulation(_scene([2, 6, 3], T / 256), progress=False).run()  # compile (cached on disk)
     warm_up = time.perf_counter() - t0
     sim = Simulation(_scene(spec["grid"], spec["t_end"]), progress=False)
-    res = sim.run()
+    t_start = time.perf_counter()
+
+    def progress(state, t):
+        # a run stopped early still shows how far it got
+        print(f"  t = {t:.4f} s of {spec['t_end']:.4g} s after {time.perf_counter() - t_start:.1f} s "
+              "wall", flush=True)
+
+    res = sim.run([CallbackTracker(progress, interrupts=min(T / 16, spec["t_end"]))])
     st = res.info["solver"]["semi_implicit"]
     wf = res.trackers["wall_force"].values[-1]
     centre = tuple(n // 2 for n in sim.grid.shape)
