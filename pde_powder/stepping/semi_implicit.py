@@ -37,6 +37,9 @@ from ..physics import viscous_ops as V
 from ..physics.pressure_ops import PressureOperators
 from .preconditioners import make_preconditioner
 
+#: rejected adaptive steps in a row that end a run (ConvergenceError) instead of looping
+MAX_REJECTIONS_IN_A_ROW = 60
+
 
 def _anderson_update(x, g_x, resid, xs, fs, depth):
     """Next Picard iterate with Anderson acceleration (type II) of depth ``depth``.
@@ -317,18 +320,28 @@ class SemiImplicitSolver(SolverBase):
             """Advance from t_start to exactly t_end with controlled steps (see
             :meth:`step_size_control`)."""
             t = t_start
+            in_a_row = 0
             while t < t_end - 1e-12 * max(1.0, abs(t_end)):
                 t_b = next_break(t, t_end)
                 h = min(ctl["dt"], dt_max, t_b - t)
-                if t_b - (t + h) < 0.2 * h:  # do not leave a sliver before a breakpoint
-                    h = t_b - t
+                if 0.0 < t_b - (t + h) < 0.2 * h:
+                    # no sliver before a breakpoint: two equal steps, each shorter than the
+                    # proposal (stretching this one to the breakpoint would retry a step
+                    # the control just rejected, forever)
+                    h = 0.5 * (t_b - t)
                 backup = state_data.copy()
                 advance(state_data, t, h, 0)
                 accept, h_new, err = self.step_size_control(backup, state_data, h, ctl,
                                                             inv_dx, eps_max)
                 if not accept:
                     stats["rejected"] += 1
+                    in_a_row += 1
                     state_data[...] = backup
+                    if in_a_row > MAX_REJECTIONS_IN_A_ROW:
+                        raise ConvergenceError(
+                            f"semi-implicit: {in_a_row} steps in a row rejected at t = {t:.6g} s "
+                            f"(last step {h:.3g} s, error estimate {err:.3g}); the step control "
+                            "is stuck")
                     if h_new < dt_min:
                         raise ConvergenceError(
                             f"semi-implicit: step {h_new:.3g} s below run.dt_min at "
@@ -337,6 +350,7 @@ class SemiImplicitSolver(SolverBase):
                     ctl["dt"] = h_new
                     continue
                 t += h
+                in_a_row = 0
                 stats["steps"] += 1
                 stats["dt_min_used"] = min(stats["dt_min_used"], h)
                 stats["dt_max_used"] = max(stats["dt_max_used"], h)

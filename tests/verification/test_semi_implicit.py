@@ -269,3 +269,20 @@ def test_implicit_pressure_acoustic_mode_follows_the_theta_method(theta):
     else:
         assert size / amp < 0.5  # damped
     assert abs(res.trackers["mass_drift"].values[-1]) < 1e-12
+
+
+def test_adaptive_step_that_would_leave_a_sliver_is_split_not_retried():
+    """Regression: a rejected step whose shorter proposal would leave a sliver before the next
+    tracker time used to be stretched back to the rejected length and retried forever (the
+    capped tiny paper box stalled at t = 0.055 s). Now the remainder is split into two equal
+    steps, and the run ends at t_end with every stored time reached."""
+    scene = load_scene("paper-box", ["grid.cells=[2,8,3]", f"run.t_end={T / 16!r}",
+                                     f"run.save_every={T / 128!r}", "material.mu_cap=100.0",
+                                     'diagnostics.trackers=["mass_drift","instability_guard"]'])
+    sim = Simulation(scene, progress=False)
+    storage = pde.MemoryStorage()
+    res = sim.run([storage.tracker(scene.run.save_every)])
+    st = res.info["solver"]["semi_implicit"]
+    np.testing.assert_allclose(storage.times, scene.run.save_every * np.arange(9), atol=1e-12)
+    assert 1 <= st["rejected"] < st["steps"]  # the control did reject steps, but not in a loop
+    assert abs(res.trackers["mass_drift"].values[-1]) < 1e-12
