@@ -76,7 +76,9 @@ def test_to_dict_is_plain():
     d = scene_to_dict(builtin_scene("paper-box"))
     assert d["box"]["size"] == [0.0279, 0.2236, 0.0508]
     assert d["grid"]["cells"] == [5, 40, 9]
-    assert "dt" not in d["run"] and "every" not in d["diagnostics"]
+    # None fields are left out; paper-box sets its tracker interval to its storage interval
+    assert "dt" not in d["run"] and d["diagnostics"]["every"] == d["run"]["save_every"]
+    assert "every" not in scene_to_dict(builtin_scene("glycerin-box"))["diagnostics"]
     assert d["walls"]["x_lo"] == {"kind": "no_slip"}
     assert d["material"]["kind"] == "powder"
 
