@@ -205,9 +205,9 @@ class SemiImplicitSolver(SolverBase):
                 stiff = self.pde.pressure_stiffness(eps0)
                 grad_div = pops.grad_div(eps0, stiff, theta * theta * dt * scale)
                 extra = [-b for b in grad_div.diagonal_blocks()]
-                if theta < 1.0:
-                    lagged = pops.grad_div(eps0, stiff, theta * (1.0 - theta) * dt * scale)
-                    rhs0 = rhs0 + lagged.apply(v0.ravel()).reshape(v0.shape)
+                if theta < 1.0:  # the explicit part, theta (1 - theta) (dt^2/rho_s) G(P' D v^n)
+                    lagged = grad_div.apply(v0.ravel()).reshape(v0.shape)
+                    rhs0 = rhs0 + ((1.0 - theta) / theta) * lagged
             xs: list[np.ndarray] = []
             fs: list[np.ndarray] = []
             for it in range(1, picard_max + 1):
