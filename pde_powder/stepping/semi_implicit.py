@@ -288,6 +288,7 @@ class SemiImplicitSolver(SolverBase):
             if it > 0 and change < picard_tol or newtonian:
                 stats["history"].append((t, dt, it, stats["gmres_total"] - gmres_start))
 
+        advance.sub_step = sub_step
         return advance
 
     # ------------------------------------------------------------------
@@ -306,6 +307,7 @@ class SemiImplicitSolver(SolverBase):
         mat = self.pde.mat
         eps_max = mat[K.MAT_EPS_MAX] if mat[K.MAT_KIND] == K.KIND_POWDER else math.inf
         ctl = {"dt": float(self.info["dt"]), "rate_prev": None}
+        restart_dt = ctl["dt"]  # the first step (Simulation keeps it small)
         tol, cfl, dt_max, dt_min = self.tolerance, self.cfl, self.dt_max, self.dt_min
         breakpoints = self.breakpoints
 
@@ -330,9 +332,16 @@ class SemiImplicitSolver(SolverBase):
                     # the control just rejected, forever)
                     h = 0.5 * (t_b - t)
                 backup = state_data.copy()
-                advance(state_data, t, h, 0)
-                accept, h_new, err = self.step_size_control(backup, state_data, h, ctl,
-                                                            inv_dx, eps_max)
+                try:
+                    # a failed Picard or GMRES solve is a rejected step here (shrunk by the
+                    # controller), not a recursive halving: that would redo up to 2^4
+                    # sub-steps of failing iterations right after a wall switch
+                    advance.sub_step(state_data, t, h, False)
+                    accept, h_new, err = self.step_size_control(backup, state_data, h, ctl,
+                                                                inv_dx, eps_max)
+                except ConvergenceError:
+                    stats["retries"] += 1
+                    accept, h_new, err = False, 0.25 * h, math.inf
                 if not accept:
                     stats["rejected"] += 1
                     in_a_row += 1
@@ -358,6 +367,8 @@ class SemiImplicitSolver(SolverBase):
                 ctl["dt"] = max(h_new, dt_min)
                 if abs(t - t_b) < 1e-12 * max(1.0, abs(t)) and t_b < t_end:
                     ctl["rate_prev"] = None  # the walls jump here: no history across it
+                    # and they start impulsively, as at t = 0: restart from the first step
+                    ctl["dt"] = min(ctl["dt"], restart_dt)
                 state_data, self.info["post_step_data"] = post_step_hook(
                     state_data, t, self.info["post_step_data"])
                 self.info["steps"] += 1
