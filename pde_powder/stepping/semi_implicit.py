@@ -318,6 +318,16 @@ class SemiImplicitSolver(SolverBase):
                 t_b = min(t_b, phase + k * interval)
             return t_b
 
+        def on_break(t):
+            """Whether t is a wall switch (also when it coincides with a tracker time: the
+            switches of the paper box fall on its stored states)."""
+            tol_t = 1e-12 * max(1.0, abs(t))
+            for phase, interval in breakpoints:
+                k = round((t - phase) / interval)
+                if t > tol_t and abs(t - (phase + k * interval)) < tol_t:
+                    return True
+            return False
+
         def adaptive_stepper(state_data: np.ndarray, t_start: float, t_end: float) -> float:
             """Advance from t_start to exactly t_end with controlled steps (see
             :meth:`step_size_control`)."""
@@ -365,7 +375,7 @@ class SemiImplicitSolver(SolverBase):
                 stats["dt_max_used"] = max(stats["dt_max_used"], h)
                 stats["dt_last"] = h
                 ctl["dt"] = max(h_new, dt_min)
-                if abs(t - t_b) < 1e-12 * max(1.0, abs(t)) and t_b < t_end:
+                if on_break(t):
                     ctl["rate_prev"] = None  # the walls jump here: no history across it
                     # and they start impulsively, as at t = 0: restart from the first step
                     ctl["dt"] = min(ctl["dt"], restart_dt)
