@@ -206,11 +206,15 @@ class Simulation:
         return save / max(1, math.ceil(save / every - 1e-9))
 
     # ------------------------------------------------------------------
-    def run(self, extra_trackers=()) -> RunResult:
+    def run(self, extra_trackers=(), solver_options: dict | None = None) -> RunResult:
         """Run to ``run.t_end``; raises SimulationUnstable (output kept) on blow-up.
 
         Args:
             extra_trackers: further py-pde trackers (e.g. ``MemoryStorage().tracker(dt)``)
+            solver_options: expert keyword arguments of the semi-implicit stepper that the
+                scene does not carry (e.g. ``gmres_restart``, ``extrapolate``, ``anderson``;
+                see :class:`~pde_powder.stepping.semi_implicit.SemiImplicitSolver`);
+                ignored by py-pde's steppers
         """
         scene, run = self.scene, self.scene.run
         interval = self.tracker_interval()
@@ -242,7 +246,8 @@ class Simulation:
                              preconditioner=run.preconditioner, cfl=run.cfl,
                              v_ref=self.scene.reference_speed,
                              dt_max=run.dt_max if run.dt_max is not None else run.save_every,
-                             dt_min=run.dt_min, breakpoints=self.breakpoints())
+                             dt_min=run.dt_min, breakpoints=self.breakpoints(),
+                             **(solver_options or {}))
         controller = Controller(solver, t_range=run.t_end, tracker=ordered)
         state = self.state0.copy()
         threads_before = numba.get_num_threads()

@@ -80,6 +80,12 @@ class SemiImplicitSolver(SolverBase):
         rebuild_iters, reuse_steps: an AMG setup is redone when a solve needed more than
             ``rebuild_iters`` GMRES iterations, or at the first Picard iteration of a step
             once it is ``reuse_steps`` steps old
+        gmres_restart: GMRES restart length (10: on the paper box's 2 mm grid fewer
+            iterations and cheaper orthogonalisation than 20; measured in docs/benchmarks.md)
+        extrapolate: adaptive mode starts each step's Picard iterations from
+            ``v^n + dt (dv/dt)_last`` (the last accepted step's rate) instead of v^n: the
+            first viscosities are closer to the converged ones (about 15 % fewer Picard
+            iterations on the paper box); the converged step does not depend on it
         backend: ignored (always the numpy loop around compiled kernels)
     """
 
@@ -89,7 +95,8 @@ class SemiImplicitSolver(SolverBase):
                  picard_max: int = 30, linear_rtol: float = 1e-8, max_halvings: int = 4,
                  anderson: int = 4, implicit_pressure: bool = False,
                  pressure_theta: float = 0.5, preconditioner: str = "amg", rebuild_iters: int = 25,
-                 reuse_steps: int = 5, gmres_restart: int = 20,
+                 reuse_steps: int = 5, gmres_restart: int = 10,
+                 extrapolate: bool = True,
                  adaptive: bool = False, tolerance: float = 1e-3, cfl: float = 0.5,
                  v_ref: float = 0.0, dt_max: float = math.inf, dt_min: float = 1e-9,
                  breakpoints: tuple = (), **kwargs):
@@ -107,6 +114,7 @@ class SemiImplicitSolver(SolverBase):
         self.rebuild_iters = rebuild_iters
         self.reuse_steps = reuse_steps
         self.gmres_restart = gmres_restart
+        self.extrapolate = extrapolate
         self.picard_tol = picard_tol
         self.picard_max = picard_max
         self.linear_rtol = linear_rtol
@@ -179,7 +187,8 @@ class SemiImplicitSolver(SolverBase):
                 advance(state_data, t, h / 2, depth + 1)
                 advance(state_data, t + h / 2, h / 2, depth + 1)
 
-        def sub_step(state_data: np.ndarray, t: float, dt: float, last_resort: bool) -> None:
+        def sub_step(state_data: np.ndarray, t: float, dt: float, last_resort: bool,
+                     rate_guess: np.ndarray | None = None) -> None:
             age[0] += 1
             scale = dt / mat[K.MAT_RHO_S]
             eps0, v0 = state_data[0], state_data[1:]
@@ -189,7 +198,10 @@ class SemiImplicitSolver(SolverBase):
             # switch's mean value; for smooth waveforms the choice is within O(dt)
             t1 = t + 0.5 * dt
             rhs0 = eps0 * (v0 + dt * a_exp)
-            x = v0.copy()  # iterate whose viscosities are used
+            # first iterate (whose viscosities are used): v^n, or extrapolated with the last
+            # step's velocity rate when the adaptive controller has one (fewer Picard
+            # iterations; the converged result does not depend on it)
+            x = v0.copy() if rate_guess is None else v0 + dt * rate_guess
             trial[0] = eps0
             change = np.inf
             last_count = 0
@@ -346,7 +358,8 @@ class SemiImplicitSolver(SolverBase):
                     # a failed Picard or GMRES solve is a rejected step here (shrunk by the
                     # controller), not a recursive halving: that would redo up to 2^4
                     # sub-steps of failing iterations right after a wall switch
-                    advance.sub_step(state_data, t, h, False)
+                    advance.sub_step(state_data, t, h, False,
+                                     ctl["rate_prev"] if self.extrapolate else None)
                     accept, h_new, err = self.step_size_control(backup, state_data, h, ctl,
                                                                 inv_dx, eps_max)
                 except ConvergenceError:

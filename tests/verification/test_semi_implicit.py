@@ -286,3 +286,47 @@ def test_adaptive_step_that_would_leave_a_sliver_is_split_not_retried():
     np.testing.assert_allclose(storage.times, scene.run.save_every * np.arange(9), atol=1e-12)
     assert 1 <= st["rejected"] < st["steps"]  # the control did reject steps, but not in a loop
     assert abs(res.trackers["mass_drift"].values[-1]) < 1e-12
+
+
+def _tiny_paper_box(extra=()):
+    scene = load_scene("paper-box", ["grid.cells=[3,16,5]", f"run.t_end={T / 2 + T / 16!r}",
+                                     f"run.save_every={T / 16!r}",
+                                     'diagnostics.trackers=["mass_drift","instability_guard"]',
+                                     *extra])
+    return Simulation(scene, progress=False)
+
+
+def test_adaptive_step_restarts_at_a_wall_switch_that_falls_on_a_stored_time():
+    """Regression: the walls reverse at T/2, which is also a stored time (T/16 divides it).
+    The restart from the first step after a switch used to be skipped there, so the first
+    attempts after the switch reused the long steps of the calm phase and failed Picard
+    several times (about 18 000 wasted GMRES iterations per switch on the 2 mm grid). Every
+    attempt at t = T/2 must now start at most at the run's first step."""
+    sim = _tiny_paper_box()
+    res = sim.run()
+    st = res.info["solver"]["semi_implicit"]
+    hist = st["history"]
+    first = hist[0][1]
+    at_switch = [h for t, h, *_ in hist if abs(t - T / 2) < 1e-12]
+    assert at_switch, "no attempt started at the switch"
+    assert max(at_switch) <= first * (1 + 1e-12), (first, at_switch)
+    calm = [h for t, h, *_ in hist if T / 4 < t < T / 2 - 1e-9]
+    assert max(calm) > 100 * first  # the calm phase did take long steps before the switch
+    assert abs(res.trackers["mass_drift"].values[-1]) < 1e-12
+
+
+def test_extrapolated_first_picard_iterate_changes_cost_not_result():
+    """The adaptive stepper starts each step's Picard iterations from v^n + dt (dv/dt of the
+    last step) instead of v^n. The converged step solves the same equations, so the state
+    after the wall switch agrees with the plain start to within the step tolerance (1e-3 of
+    the wall speed per step), while fewer Picard iterations are needed."""
+    runs = {}
+    for flag in (True, False):
+        sim = _tiny_paper_box()
+        res = sim.run(solver_options={"extrapolate": flag})
+        runs[flag] = (res.state.data.copy(), res.info["solver"]["semi_implicit"]["picard_total"])
+    (s1, p1), (s0, p0) = runs[True], runs[False]
+    dv = float(np.abs(s1[1:] - s0[1:]).max())
+    assert dv < 1e-2 * V0, dv
+    assert float(np.abs(s1[0] - s0[0]).max()) < 1e-4
+    assert p1 < p0, (p1, p0)
