@@ -2,8 +2,9 @@
 
 import os
 
-# numba's OpenMP threading layer otherwise spins its workers between parallel regions;
-# on a loaded machine that stalled every region by milliseconds (measured: 2 threads
-# 50-500x slower than 1 on small grids). It only takes effect if set before numba's
-# first parallel launch in this process; benchmarks record the value they ran with.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# BLAS threads (scipy's GMRES, numpy's dot products) and numba's OpenMP workers would share
+# the cores: on the 2-core machine the 2 mm paper box ran 6x slower with both threaded
+# (Simulation.run limits BLAS to one thread itself; this covers the kernels the benchmarks
+# call directly). Only effective before numpy is first imported; benchmarks record it.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")

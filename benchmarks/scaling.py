@@ -213,7 +213,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
     results = {"benchmark": "scaling", "tiny": bool(tiny), "machine": machine_info(),
                "settings": {"scene": SCENE, "dt": DT, "n_steps": n_steps, "repeats": repeats,
                             "stepper": "runge-kutta", "numba_threads": 1,
-                            "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY")},
+                            "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"), "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS")},
                "grids": rows,
                "fit": {"step_exponent": loglog_slope(n, [r["step_s"] for r in rows]),
                        "rate_exponent": loglog_slope(n, [r["rate_s"] for r in rows]),

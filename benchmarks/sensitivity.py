@@ -273,7 +273,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
             "dead_fractions": list(DEAD_FRACTIONS), "converged_rtol": CONVERGED_RTOL,
             "default_gdot_min": DEFAULT_GDOT_MIN,
             "numba_num_threads": os.environ.get("NUMBA_NUM_THREADS"),
-            "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY")},
+            "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"), "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS")},
         "parameters": {}}
     # warm-up: compile or load the kernels outside the timed runs
     tw = time.perf_counter()

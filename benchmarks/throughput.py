@@ -416,7 +416,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
                             "pypde_numba_config": dict(pde.config["backend.numba"]),
                             "threads_skipped": [n for n in THREADS if n not in threads],
                             "numba_num_threads": numba.config.NUMBA_NUM_THREADS,
-                            "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY")},
+                            "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"), "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS")},
                "agreement": {mat: agreement(mat, tiny, backend) for mat in CASES},
                "threads": {}}
     before = numba.get_num_threads()

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import numba
+from threadpoolctl import threadpool_limits
 import numpy as np
 from pde import FieldCollection
 from pde.solvers.base import ConvergenceError
@@ -263,7 +264,11 @@ class Simulation:
                 # start impulsively: a first step of a hundredth of the acoustic limit lets
                 # the first Picard iterations converge (larger ones fail and are halved)
                 dt_first = min(self.dt, 1e-3 * interval, 1e-2 * self.limits["acoustic"])
-            final = controller.run(state, dt=dt_first)
+            # BLAS threads (scipy's GMRES, Anderson's least squares) and numba's OpenMP
+            # workers would share the cores: on 2 cores with 2 numba threads the 2 mm paper
+            # box ran 6x slower than with single-threaded BLAS (docs/benchmarks.md)
+            with threadpool_limits(limits=1, user_api="blas"):
+                final = controller.run(state, dt=dt_first)
         except ConvergenceError as exc:
             # the semi-implicit stepper gave up (Picard/GMRES/step control): an unstable run
             solver_failure = f"the stepper failed to converge: {exc}"

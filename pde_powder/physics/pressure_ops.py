@@ -113,8 +113,9 @@ def _neighbours(i, n, periodic):
 
 
 @numba.njit(cache=True, parallel=True)
-def grad_div_apply(v, eps, k, dx, periodic, q, out):
-    """``out = G(k D(v))`` (fused; ``q`` is work space of eps's shape).
+def grad_div_apply(v, eps, k, dx, periodic, q, out, subtract=False):
+    """``out = G(k D(v))`` (fused; ``q`` is work space of eps's shape); with ``subtract``
+    ``out -= G(k D(v))`` instead (the stepper's matvec, without a temporary).
 
     Args:
         v: velocity (3, nx, ny, nz) (m/s)
@@ -165,7 +166,11 @@ def grad_div_apply(v, eps, k, dx, periodic, q, out):
                     else:
                         q_hi = q[i, j, hi] if hi >= 0 else q[i, j, m]
                         q_lo = q[i, j, lo] if lo >= 0 else q[i, j, m]
-                    out[a, i, j, m] = 0.5 * (q_hi - q_lo) / dx[a]
+                    g = 0.5 * (q_hi - q_lo) / dx[a]
+                    if subtract:
+                        out[a, i, j, m] -= g
+                    else:
+                        out[a, i, j, m] = g
     return out
 
 
@@ -198,6 +203,12 @@ class GradDiv:
         v = np.ascontiguousarray(y).reshape((3,) + self.shape)
         grad_div_apply(v, self.eps, self.k, self.ops.dx, self.ops.periodic, self._q, self._out)
         return self._out.ravel().copy()
+
+    def subtract_from(self, y: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """``out -= G(k D(y))`` in place (``out`` (3, nx, ny, nz) contiguous); returns out."""
+        v = np.ascontiguousarray(y).reshape((3,) + self.shape)
+        grad_div_apply(v, self.eps, self.k, self.ops.dx, self.ops.periodic, self._q, out, True)
+        return out
 
     def scalar_sparse(self, y: np.ndarray) -> np.ndarray:
         """``k D(y)`` per cell from the sparse blocks."""

@@ -60,6 +60,57 @@ def _faces(a, flat, shape, inv_dx, mat, mode, visc, flux):
                         flux[c, i, j, k] = t_ac
 
 
+@numba.njit(cache=True, parallel=True)
+def _viscous_flux(a, flat, shape, inv_dx, visc, flux):
+    """Viscous momentum flux (Pa) through the faces normal to axis ``a`` with the frozen
+    face viscosities ``visc``, into ``flux`` (3, nf0, nf1, nf2): the same numbers as
+    ``_faces(..., mode=1)``, written for speed. Of the nine face-gradient entries the flux
+    needs only the three normal derivatives and four tangential ones (d v_a / d x_b and
+    d v_b / d x_b for the two tangential axes b), each computed as scalars with the same
+    operations and summation order as :func:`~pde_powder.physics.fv_kernel._face_gradient`,
+    so the inner loop over the contiguous axis has no temporary array."""
+    st0, st1, sa, o0, o1, o2 = _face_layout(a, shape)
+    if a == 0:
+        b1, b2, s1, s2 = 1, 2, st1, 1
+    elif a == 1:
+        b1, b2, s1, s2 = 0, 2, st0, 1
+    else:
+        b1, b2, s1, s2 = 0, 1, st0, st1
+    ia, i1, i2 = inv_dx[a], inv_dx[b1], inv_dx[b2]
+    nf0, nf1, nf2 = visc.shape[1], visc.shape[2], visc.shape[3]
+    ra, r1, r2 = 1 + a, 1 + b1, 1 + b2
+    for i in numba.prange(nf0):
+        for j in range(nf1):
+            base = (i + o0) * st0 + (j + o1) * st1 + o2
+            for k in range(nf2):
+                L = base + k
+                R = L + sa
+                dn_a = (flat[ra, R] - flat[ra, L]) * ia
+                dn_1 = (flat[r1, R] - flat[r1, L]) * ia
+                dn_2 = (flat[r2, R] - flat[r2, L]) * ia
+                # d v_a / d x_b1, d v_b1 / d x_b1, d v_a / d x_b2, d v_b2 / d x_b2
+                ta_1 = 0.25 * i1 * (flat[ra, L + s1] - flat[ra, L - s1]
+                                    + flat[ra, R + s1] - flat[ra, R - s1])
+                t1_1 = 0.25 * i1 * (flat[r1, L + s1] - flat[r1, L - s1]
+                                    + flat[r1, R + s1] - flat[r1, R - s1])
+                ta_2 = 0.25 * i2 * (flat[ra, L + s2] - flat[ra, L - s2]
+                                    + flat[ra, R + s2] - flat[ra, R - s2])
+                t2_2 = 0.25 * i2 * (flat[r2, L + s2] - flat[r2, L - s2]
+                                    + flat[r2, R + s2] - flat[r2, R - s2])
+                # div v = grad[0, 0] + grad[1, 1] + grad[2, 2], in axis order
+                if a == 0:
+                    divv = dn_a + t1_1 + t2_2
+                elif a == 1:
+                    divv = t1_1 + dn_a + t2_2
+                else:
+                    divv = t1_1 + t2_2 + dn_a
+                mu = visc[0, i, j, k]
+                lam = visc[1, i, j, k] - 2.0 / 3.0 * mu
+                flux[a, i, j, k] = -mu * (dn_a + dn_a) - lam * divv
+                flux[b1, i, j, k] = -mu * (ta_1 + dn_1)
+                flux[b2, i, j, k] = -mu * (ta_2 + dn_2)
+
+
 @numba.njit(cache=True)
 def _padded(eps, v, t, bc_kind, bc_par):
     n0, n1, n2 = v.shape[1], v.shape[2], v.shape[3]
@@ -84,13 +135,10 @@ def face_viscosities(state, t, dx, mat, bc_kind, bc_par, vx, vy, vz):
 
 
 @numba.njit(cache=True, parallel=True)
-def viscous_force_into(v, t, dx, bc_kind, bc_par, vx, vy, vz, pad, fx, fy, fz, out):
-    """:func:`viscous_force` into preallocated work arrays (the semi-implicit stepper calls
-    it once per Krylov iteration; fresh arrays would be paged in on every call).
-
-    Work arrays: ``pad`` (4, nx+2, ny+2, nz+2), ``fx`` (3, nx+1, ny, nz), ``fy``
-    (3, nx, ny+1, nz), ``fz`` (3, nx, ny, nz+1); the result goes to ``out`` (3, nx, ny, nz),
-    which is returned. Row 0 of ``pad`` (eps) is not read by the viscous flux."""
+def _force_into(v, t, dx, bc_kind, bc_par, vx, vy, vz, pad, fx, fy, fz, eps, scale, implicit,
+                out):
+    """Shared body of :func:`viscous_force_into` (``implicit`` False: out = f) and
+    :func:`implicit_operator_into` (True: out = eps v - scale f, in the same last pass)."""
     n0, n1, n2 = v.shape[1], v.shape[2], v.shape[3]
     for c in range(3):
         for i in numba.prange(n0):
@@ -100,18 +148,45 @@ def viscous_force_into(v, t, dx, bc_kind, bc_par, vx, vy, vz, pad, fx, fy, fz, o
     fill_ghosts(pad, t, bc_kind, bc_par)
     flat = pad.reshape((4, -1))
     inv_dx = 1.0 / dx
-    mat = np.zeros(16)
-    _faces(0, flat, (n0, n1, n2), inv_dx, mat, 1, vx, fx)
-    _faces(1, flat, (n0, n1, n2), inv_dx, mat, 1, vy, fy)
-    _faces(2, flat, (n0, n1, n2), inv_dx, mat, 1, vz, fz)
+    shape = (n0, n1, n2)
+    _viscous_flux(0, flat, shape, inv_dx, vx, fx)
+    _viscous_flux(1, flat, shape, inv_dx, vy, fy)
+    _viscous_flux(2, flat, shape, inv_dx, vz, fz)
     for i in numba.prange(n0):
-        for j in range(n1):
-            for k in range(n2):
-                for c in range(3):
-                    out[c, i, j, k] = -((fx[c, i + 1, j, k] - fx[c, i, j, k]) * inv_dx[0]
-                                        + (fy[c, i, j + 1, k] - fy[c, i, j, k]) * inv_dx[1]
-                                        + (fz[c, i, j, k + 1] - fz[c, i, j, k]) * inv_dx[2])
+        for c in range(3):
+            for j in range(n1):
+                for k in range(n2):
+                    f = -((fx[c, i + 1, j, k] - fx[c, i, j, k]) * inv_dx[0]
+                          + (fy[c, i, j + 1, k] - fy[c, i, j, k]) * inv_dx[1]
+                          + (fz[c, i, j, k + 1] - fz[c, i, j, k]) * inv_dx[2])
+                    if implicit:
+                        out[c, i, j, k] = eps[i, j, k] * v[c, i, j, k] - scale * f
+                    else:
+                        out[c, i, j, k] = f
     return out
+
+
+@numba.njit(cache=True)
+def viscous_force_into(v, t, dx, bc_kind, bc_par, vx, vy, vz, pad, fx, fy, fz, out):
+    """:func:`viscous_force` into preallocated work arrays (the semi-implicit stepper calls
+    it once per Krylov iteration; fresh arrays would be paged in on every call).
+
+    Work arrays: ``pad`` (4, nx+2, ny+2, nz+2), ``fx`` (3, nx+1, ny, nz), ``fy``
+    (3, nx, ny+1, nz), ``fz`` (3, nx, ny, nz+1); the result goes to ``out`` (3, nx, ny, nz),
+    which is returned. Row 0 of ``pad`` (eps) is not read by the viscous flux."""
+    return _force_into(v, t, dx, bc_kind, bc_par, vx, vy, vz, pad, fx, fy, fz,
+                       np.empty((1, 1, 1)), 0.0, False, out)
+
+
+@numba.njit(cache=True)
+def implicit_operator_into(v, eps, scale, t, dx, bc_kind, bc_par, vx, vy, vz, pad, fx, fy, fz,
+                           out):
+    """The semi-implicit momentum operator ``eps v - scale f(v)`` (``scale = dt / rho_s``,
+    m^3 s / kg; eps (nx, ny, nz)) into ``out`` in one pass after the fluxes, with the work
+    arrays of :func:`viscous_force_into`; its numpy twin is that expression with
+    :func:`viscous_force`."""
+    return _force_into(v, t, dx, bc_kind, bc_par, vx, vy, vz, pad, fx, fy, fz, eps, scale, True,
+                       out)
 
 
 @numba.njit(cache=True)
@@ -148,5 +223,6 @@ def homogeneous_bc_par(bc_par: np.ndarray) -> np.ndarray:
     return par
 
 
-__all__ = ["BC_PERIODIC", "face_arrays", "force_buffers", "viscous_force_into", "face_viscosities", "homogeneous_bc_par",
+__all__ = ["BC_PERIODIC", "face_arrays", "force_buffers", "viscous_force_into",
+           "implicit_operator_into", "face_viscosities", "homogeneous_bc_par",
            "viscous_force"]

@@ -1,27 +1,36 @@
-"""Semi-implicit stepper: implicit viscous stress (Picard on the viscosities), explicit
-pressure and advection, as a py-pde solver registered as ``semi-implicit``.
+"""Semi-implicit stepper: implicit viscous stress (Picard on the viscosities), explicit or
+implicit (linearised, theta scheme) pressure, explicit advection, as a py-pde solver
+registered as ``semi-implicit``.
 
-One step from t to t + dt (first order in time, forward-backward in the pressure):
+One step from t to t + dt (first order in time):
 
 1. velocity: ``eps^n (v* - v^n)/dt = eps^n a_exp(eps^n, v^n) + f_visc(v*; mu, kap)/rho_s``
    where ``a_exp`` is the fused kernel's velocity rate without the viscous stress
    (advection, pressure, gravity) and ``f_visc`` the viscous force with the face
-   viscosities frozen at the last Picard iterate and the walls at t + dt; Picard
+   viscosities frozen at the last Picard iterate and the walls at mid-step; Picard
    iterations repeat the solve with viscosities from the new velocity (Anderson-accelerated)
-   until the relative change is below ``picard_tol`` (a Newtonian fluid needs one solve);
-2. continuity with the new velocity: ``eps^{n+1} = eps^n - dt div(eps^n v*)`` through the
-   kernel's face fluxes, so mass is conserved to round-off and acoustic waves are stable up
-   to the acoustic limit (forward-backward), while the viscous limit no longer applies.
+   until the relative change is below ``picard_tol`` (a Newtonian fluid needs one solve).
+   With ``implicit_pressure`` the momentum also sees ``theta P' (eps^{n+1} - eps^n)``
+   through the grad-div operator of :mod:`pde_powder.physics.pressure_ops`;
+2. continuity: ``eps^{n+1} = eps^n - dt div(eps^n v)`` through the kernel's face fluxes
+   with ``v = v*`` (explicit pressure: forward-backward, stable to the acoustic limit) or
+   ``v = (1 - theta) v^n + theta v*`` (implicit pressure, no acoustic limit), so mass is
+   conserved to round-off and the viscous limit no longer applies.
 
-The linear systems ``eps x - (dt/rho_s) f_visc(x) = b`` are solved matrix-free with
-scipy's GMRES (the discrete operator with averaged cross derivatives is not exactly
-symmetric) and a Jacobi preconditioner from the face viscosities. scipy is a well-kept
-Krylov implementation; the operator itself is the numba kernel of
-:mod:`pde_powder.physics.viscous_ops`.
+The linear systems ``eps x - (dt/rho_s) f_visc(x) [- grad-div] = b`` are solved
+matrix-free by scipy's restarted GMRES (the discrete operator with averaged cross
+derivatives is not symmetric) with a Jacobi or AMG preconditioner
+(:mod:`.preconditioners`); the operator is one numba pass of
+:mod:`pde_powder.physics.viscous_ops` plus the fused grad-div kernel. A GMRES of our own
+with numba Gram-Schmidt (tried, same iteration counts) was within 2 % of scipy's time on
+the 2 mm grid, so scipy's well-kept solver stays.
 
-Step-size control: py-pde steps with the fixed ``run.dt``; a step whose Picard or GMRES
-iterations do not converge is redone as two half steps, recursively (``max_halvings``),
-and the count is kept in ``info["semi_implicit"]["retries"]``.
+Step-size control: with ``adaptive`` the controller of :meth:`SemiImplicitSolver.
+step_size_control` (error estimate, target Courant number, Picard effort; a failed solve is
+a rejected step; steps land on tracker times and wall switches and restart small after a
+switch). Fixed steps: a step whose Picard or GMRES iterations do not converge is redone as
+two half steps, recursively (``max_halvings``), counted in
+``info["semi_implicit"]["retries"]``.
 """
 
 from __future__ import annotations
@@ -65,7 +74,8 @@ def _anderson_update(x, g_x, resid, xs, fs, depth):
 
 
 class SemiImplicitSolver(SolverBase):
-    """Implicit viscous / explicit pressure-advection stepper (see module docstring).
+    """Implicit viscous stress, explicit or implicit pressure, explicit advection (see the
+    module docstring).
 
     Args:
         pde: a :class:`~pde_powder.model.PowderFlowPDE`
@@ -237,11 +247,11 @@ class SemiImplicitSolver(SolverBase):
 
                 def matvec(y):
                     y3 = y.reshape(x.shape)
-                    f = V.viscous_force_into(y3, t1, dx, kind, par_h, *faces, *work)
-                    out = (eps0 * y3 - scale * f).ravel()
+                    out = V.implicit_operator_into(y3, eps0, scale, t1, dx, kind, par_h,
+                                                   *faces, *work[:4], np.empty_like(y3))
                     if grad_div is not None:
-                        out -= grad_div.apply(y)
-                    return out
+                        grad_div.subtract_from(y, out)
+                    return out.ravel()
 
                 count = [0]
 
@@ -252,12 +262,13 @@ class SemiImplicitSolver(SolverBase):
                 sol, info = gmres(A, b.ravel(), x0=x.ravel(), rtol=rtol, atol=0.0, restart=restart,
                                   maxiter=200, M=precond.operator(), callback=callback,
                                   callback_type="pr_norm")
-                last_count = count[0]
+                iterations = count[0]
+                last_count = iterations
                 if info != 0:
                     raise ConvergenceError(
                         f"semi-implicit: GMRES did not converge at t = {t:.6g} s (info {info}); "
                         "reduce run.dt")
-                stats["gmres_total"] += count[0]
+                stats["gmres_total"] += iterations
                 g_x = sol.reshape(x.shape)  # the Picard map G(x)
                 resid = g_x - x
                 change = float(np.abs(resid).max()) / max(float(np.abs(g_x).max()), 1e-30)

@@ -63,6 +63,9 @@ def test_fused_grad_div_matches_its_sparse_twin_and_blocks(bcs, shape):
     y = rng.standard_normal(3 * state[0].size)
     ref = gd.apply_sparse(y)
     np.testing.assert_allclose(gd.apply(y), ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    base = rng.standard_normal((3,) + shape)
+    np.testing.assert_allclose(gd.subtract_from(y, base.copy()).ravel(), base.ravel() - ref,
+                               rtol=1e-12, atol=1e-12 * np.abs(ref).max())
     n = state[0].size
     blocks = gd.diagonal_blocks()
     for a in range(3):

@@ -131,3 +131,26 @@ def test_viscous_force_into_reused_buffers_matches_fresh_arrays():
     for v in (state[1:], rng.standard_normal(state[1:].shape)):
         got = V.viscous_force_into(v, 0.3, dx, bc_kind, bc_par, *faces, *work).copy()
         np.testing.assert_array_equal(got, V.viscous_force(v, 0.3, dx, bc_kind, bc_par, *faces))
+
+
+@pytest.mark.parametrize("bcs", BC_CASES)
+def test_implicit_operator_into_is_eps_v_minus_scale_force(bcs):
+    """The stepper's one-pass momentum operator equals its numpy twin ``eps v - s f(v)``
+    (f from :func:`viscous_force`, itself checked against the fused kernel's twin above),
+    with NaN-filled work arrays."""
+    rng = np.random.default_rng(12)
+    shape = (4, 1, 5) if bcs[2] == K.BC_PERIODIC else (4, 6, 5)
+    state = _random_state(rng, shape)
+    dx = np.array([0.004, 0.003, 0.005])
+    bc_kind, bc_par = _boundaries(bcs)
+    faces = V.face_arrays(shape)
+    V.face_viscosities(state, 0.3, dx, _material(K.KIND_POWDER), bc_kind, bc_par, *faces)
+    work = V.force_buffers(shape)
+    for w in work:
+        w[...] = np.nan
+    v = rng.standard_normal(state[1:].shape)
+    scale = 2e-7
+    got = V.implicit_operator_into(v, state[0], scale, 0.3, dx, bc_kind, bc_par, *faces,
+                                   *work[:4], np.full_like(v, np.nan))
+    ref = state[0] * v - scale * V.viscous_force(v, 0.3, dx, bc_kind, bc_par, *faces)
+    np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
