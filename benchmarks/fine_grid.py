@@ -3,12 +3,12 @@
 ``python -m benchmarks fine_grid [--tiny]``
 
 Full: the scene's default run (uncapped powder, adaptive ``semi-implicit`` stepper with the
-implicit pressure, tolerance 1e-2, two periods 2T = 3.52 s) on 14 x 112 x 26 cells (2 mm,
+implicit pressure, tolerance 1e-3, two periods 2T = 3.52 s) on 14 x 112 x 26 cells (2 mm,
 the issue's grid), once, with the numba threads the machine has; measured on the 2-core
-machine it takes tens of minutes (see ``docs/benchmarks.md``), so it is not part of CI.
+machine it takes about ten minutes (see ``docs/benchmarks.md``), so it is not part of CI.
 Tiny (the CI test): 3 x 16 x 5 cells for T/16. ``FINE_GRID_CELLS`` / ``FINE_GRID_T_END``
 in the environment override the grid (e.g. ``[28,224,51]``, the paper's 1 mm) and the end
-time (s).
+time (s); ``FINE_GRID_NAME`` names the result files (default ``fine_grid``).
 
 Progress (simulated time, wall time) is printed at every stored state. Reported: wall time of the run and, apart, the warm-up (numba compile + first steps on a
 tiny grid), steps, accepted step range, Picard and GMRES totals, rejected steps, steps
@@ -92,7 +92,9 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
           f"{out['steps']} steps (dt {out['dt_min_s']:.2e}..{out['dt_max_s']:.2e} s), "
           f"{out['picard_total']} Picard / {out['gmres_total']} GMRES iterations, "
           f"mass drift {out['mass_drift']:.2e}")
-    return finish("fine_grid", out, out_dir, plot, t0=t0)
+    # another grid or end time goes to its own file, so the 2 mm result is not overwritten
+    name = os.environ.get("FINE_GRID_NAME", "fine_grid") if not tiny else "fine_grid"
+    return finish(name, out, out_dir, plot, t0=t0)
 
 
 def plot(out: dict, path: Path) -> None:
