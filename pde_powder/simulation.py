@@ -17,12 +17,12 @@ from pathlib import Path
 from typing import Any
 
 import numba
-from threadpoolctl import threadpool_limits
 import numpy as np
 from pde import FieldCollection
 from pde.solvers.base import ConvergenceError
 from pde.solvers import Controller
 from pde.trackers import ProgressTracker
+from threadpoolctl import threadpool_limits
 
 from .diagnostics import TRACKERS, InstabilityGuard, SimulationUnstable, make_tracker
 from .io import mark_output, open_output, plane_output, stored_fields

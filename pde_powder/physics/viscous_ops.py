@@ -30,9 +30,9 @@ from .fv_kernel import (
 
 
 @numba.njit(cache=True, parallel=True)
-def _faces(a, flat, shape, inv_dx, mat, mode, visc, flux):
-    """mode 0: face viscosities of the padded state ``flat`` into ``visc``;
-    mode 1: viscous momentum flux (Pa) with the given ``visc`` into ``flux``."""
+def _face_viscosities(a, flat, shape, inv_dx, mat, visc):
+    """Face viscosities (mu, kap) in Pa s of the padded state ``flat`` on the faces normal
+    to axis ``a`` into ``visc`` (2, nf0, nf1, nf2)."""
     st0, st1, sa, o0, o1, o2 = _face_layout(a, shape)
     strides = (st0, st1, 1)
     nf0, nf1, nf2 = visc.shape[1], visc.shape[2], visc.shape[3]
@@ -44,27 +44,18 @@ def _faces(a, flat, shape, inv_dx, mat, mode, visc, flux):
                 R = L + sa
                 _face_gradient(flat, 1, L, R, a, strides, inv_dx, grad)
                 divv = grad[0, 0] + grad[1, 1] + grad[2, 2]
-                if mode == 0:
-                    p_l = _cell_pressure(flat[0, L], mat)
-                    p_r = _cell_pressure(flat[0, R], mat)
-                    mu, kap = _face_viscosity(grad, divv, 0.5 * (p_l + p_r), mat)
-                    visc[0, i, j, k] = mu
-                    visc[1, i, j, k] = kap
-                else:
-                    mu = visc[0, i, j, k]
-                    lam = visc[1, i, j, k] - 2.0 / 3.0 * mu
-                    for c in range(3):
-                        t_ac = -mu * (grad[a, c] + grad[c, a])
-                        if c == a:
-                            t_ac -= lam * divv
-                        flux[c, i, j, k] = t_ac
+                p_l = _cell_pressure(flat[0, L], mat)
+                p_r = _cell_pressure(flat[0, R], mat)
+                mu, kap = _face_viscosity(grad, divv, 0.5 * (p_l + p_r), mat)
+                visc[0, i, j, k] = mu
+                visc[1, i, j, k] = kap
 
 
 @numba.njit(cache=True, parallel=True)
 def _viscous_flux(a, flat, shape, inv_dx, visc, flux):
     """Viscous momentum flux (Pa) through the faces normal to axis ``a`` with the frozen
-    face viscosities ``visc``, into ``flux`` (3, nf0, nf1, nf2): the same numbers as
-    ``_faces(..., mode=1)``, written for speed. Of the nine face-gradient entries the flux
+    face viscosities ``visc``, into ``flux`` (3, nf0, nf1, nf2): the viscous part of the
+    fused kernel's face flux, written for speed. Of the nine face-gradient entries the flux
     needs only the three normal derivatives and four tangential ones (d v_a / d x_b and
     d v_b / d x_b for the two tangential axes b), each computed as scalars with the same
     operations and summation order as :func:`~pde_powder.physics.fv_kernel._face_gradient`,
@@ -128,10 +119,9 @@ def face_viscosities(state, t, dx, mat, bc_kind, bc_par, vx, vy, vz):
     flat = pad.reshape((4, -1))
     shape = (state.shape[1], state.shape[2], state.shape[3])
     inv_dx = 1.0 / dx
-    dummy = np.empty((3, 1, 1, 1))
-    _faces(0, flat, shape, inv_dx, mat, 0, vx, dummy)
-    _faces(1, flat, shape, inv_dx, mat, 0, vy, dummy)
-    _faces(2, flat, shape, inv_dx, mat, 0, vz, dummy)
+    _face_viscosities(0, flat, shape, inv_dx, mat, vx)
+    _face_viscosities(1, flat, shape, inv_dx, mat, vy)
+    _face_viscosities(2, flat, shape, inv_dx, mat, vz)
 
 
 @numba.njit(cache=True, parallel=True)
