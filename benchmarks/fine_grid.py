@@ -39,10 +39,12 @@ TINY = {"grid": [3, 16, 5], "t_end": T / 16}
 TRACKERS = 'diagnostics.trackers=["mass_drift","max_speed","wall_force","instability_guard"]'
 
 
-def _scene(grid, t_end):
+def _scene(grid, t_end, *overrides):
+    """``paper-box`` on ``grid`` to ``t_end`` (s), stored every T/16, with the device
+    trackers and no progress bar; ``overrides`` are further ``key=value`` strings."""
     return load_scene("paper-box", [f"grid.cells={_fmt_list(grid)}", f"run.t_end={t_end!r}",
                                     f"run.save_every={min(T / 16, t_end)!r}", TRACKERS,
-                                    "diagnostics.progress=false"])
+                                    "diagnostics.progress=false", *overrides])
 
 
 def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:

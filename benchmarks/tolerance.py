@@ -28,23 +28,19 @@ from pathlib import Path
 
 import numpy as np
 
-from pde_powder.scene import load_scene
 from pde_powder.scene.builtins import T
 from pde_powder.simulation import Simulation
 
 from ._common import finish
-from .stepper_comparison import _fmt_list, machine_info
+from .fine_grid import _scene
+from .stepper_comparison import machine_info
 
 FULL = {"grid": [7, 56, 13], "t_end": 2 * T, "tolerances": [1e-2, 3e-3, 1e-3], "reference": 1e-4}
 TINY = {"grid": [3, 16, 5], "t_end": T / 8, "tolerances": [1e-2, 1e-3], "reference": 1e-4}
-TRACKERS = 'diagnostics.trackers=["mass_drift","wall_force","instability_guard"]'
 
 
 def _run(grid, t_end, tol) -> dict:
-    scene = load_scene("paper-box", [f"grid.cells={_fmt_list(grid)}", f"run.t_end={t_end!r}",
-                                     f"run.save_every={min(T / 16, t_end)!r}", TRACKERS,
-                                     f"run.tolerance={tol!r}", "diagnostics.progress=false"])
-    res = Simulation(scene, progress=False).run()
+    res = Simulation(_scene(grid, t_end, f"run.tolerance={tol!r}"), progress=False).run()
     st = res.info["solver"]["semi_implicit"]
     force = res.trackers["wall_force"]
     return {"tolerance": tol, "wall_s": res.wall_time, "steps": st["steps"],
