@@ -9,6 +9,10 @@ machine it takes about ten minutes (see ``docs/benchmarks.md``), so it is not pa
 Tiny (the CI test): 3 x 16 x 5 cells for T/16. ``FINE_GRID_CELLS`` / ``FINE_GRID_T_END``
 in the environment override the grid (e.g. ``[28,224,51]``, the paper's 1 mm) and the end
 time (s); ``FINE_GRID_NAME`` names the result files (default ``fine_grid``).
+``FINE_GRID_OUT`` stores the states (every T/16) in that HDF5 file, and with it
+``FINE_GRID_RESUME=1`` continues the run stored there from its last state (a long run in
+pieces: stop one with Ctrl-C / SIGINT, the file keeps every stored state and each piece's
+wall time and solver counts as ``segments``, which the JSON reports with their sum).
 
 Progress (simulated time, wall time) is printed at every stored state. Reported: wall time of the run and, apart, the warm-up (numba compile + first steps on a
 tiny grid), steps, accepted step range, Picard and GMRES totals, rejected steps, steps
@@ -27,6 +31,7 @@ from pathlib import Path
 import numpy as np
 from pde.trackers import CallbackTracker
 
+from pde_powder.io import read_output
 from pde_powder.scene import load_scene
 from pde_powder.scene.builtins import T, V0
 from pde_powder.simulation import Simulation
@@ -47,19 +52,29 @@ def _scene(grid, t_end, *overrides):
                                     "diagnostics.progress=false", *overrides])
 
 
-def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
-    """Run the case; returns the dict written to ``fine_grid.json``."""
+def run(tiny: bool = False, out_dir="benchmarks/results", *, grid=None, t_end=None,
+        store=None, resume=None) -> dict:
+    """Run the case; returns the dict written to ``fine_grid.json``. ``grid``, ``t_end``
+    (s), ``store`` (HDF5 path) and ``resume`` default to the environment variables above
+    (not read in tiny mode)."""
     spec = dict(TINY if tiny else FULL)
-    if not tiny and os.environ.get("FINE_GRID_CELLS"):
-        spec["grid"] = json.loads(os.environ["FINE_GRID_CELLS"])
-    if not tiny and os.environ.get("FINE_GRID_T_END"):
-        spec["t_end"] = float(os.environ["FINE_GRID_T_END"])
+    env = {} if tiny else os.environ
+    if grid is None and env.get("FINE_GRID_CELLS"):
+        grid = json.loads(env["FINE_GRID_CELLS"])
+    if t_end is None and env.get("FINE_GRID_T_END"):
+        t_end = float(env["FINE_GRID_T_END"])
+    spec["grid"] = spec["grid"] if grid is None else list(grid)
+    spec["t_end"] = spec["t_end"] if t_end is None else float(t_end)
+    store = env.get("FINE_GRID_OUT") or None if store is None else store
+    if resume is None:
+        resume = env.get("FINE_GRID_RESUME", "") not in ("", "0")
+    resume = bool(store) and resume
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     Simulation(_scene([2, 6, 3], T / 256), progress=False).run()  # compile (cached on disk)
     warm_up = time.perf_counter() - t0
-    sim = Simulation(_scene(spec["grid"], spec["t_end"]), progress=False)
+    sim = Simulation(_scene(spec["grid"], spec["t_end"]), store, progress=False, resume=resume)
     t_start = time.perf_counter()
 
     def progress(state, t):
@@ -89,6 +104,14 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
         "history": [list(h) for h in hist],
     }
     out["wall_min"] = out["wall_s"] / 60
+    ctl = res.info.get("controller", {})
+    out.update(t_start_s=sim.t_start, t_final_s=ctl.get("t_final"),
+               successful=bool(ctl.get("successful", False)))
+    if sim.output is not None:
+        segments = read_output_segments(sim.output)
+        out["segments"] = segments
+        out["segments_wall_s"] = sum(seg["wall_time_s"] for seg in segments)
+        out["segments_gmres_total"] = sum(seg.get("gmres_total", 0) for seg in segments)
     print(f"paper-box {spec['grid']} to t = {spec['t_end']:.4g} s: {out['wall_s']:.1f} s "
           f"({out['wall_min']:.2f} min; warm-up {warm_up:.1f} s, {sim.threads} threads), "
           f"{out['steps']} steps (dt {out['dt_min_s']:.2e}..{out['dt_max_s']:.2e} s), "
@@ -97,6 +120,15 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
     # another grid or end time goes to its own file, so the 2 mm result is not overwritten
     name = os.environ.get("FINE_GRID_NAME", "fine_grid") if not tiny else "fine_grid"
     return finish(name, out, out_dir, plot, t0=t0)
+
+
+def read_output_segments(path) -> list[dict]:
+    """The ``segments`` (one per run that wrote the file) of an output file."""
+    storage = read_output(path)
+    try:
+        return list(storage.info.get("segments", []))
+    finally:
+        storage.close()
 
 
 def plot(out: dict, path: Path) -> None:

@@ -29,13 +29,15 @@ def _cmd_scene(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from .scene import load_scene
+    from .scene import SceneError, load_scene
 
     scene = load_scene(args.scene, args.set)  # validates before anything compiles
     from .simulation import Simulation
 
     out = None if args.no_out else (args.out if args.out is not None else f"{scene.name}.h5")
-    sim = Simulation(scene, out, progress=False if args.quiet else None)
+    if args.resume and out is None:
+        raise SceneError("--resume: needs the output file to continue (drop --no-out)")
+    sim = Simulation(scene, out, progress=False if args.quiet else None, resume=args.resume)
     out = sim.output  # None as well when diagnostics.fields = []
     if args.explain:
         print(sim.explain())
@@ -51,6 +53,7 @@ def _cmd_run(args) -> int:
         "grid": list(sim.grid.shape),
         "dt_s": result.dt,
         "wall_time_s": round(result.wall_time, 3),
+        "t_start_s": sim.t_start,
         "t_final_s": result.info.get("controller", {}).get("t_final"),
     }
     for name, tr in result.trackers.items():
@@ -99,6 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--explain", action="store_true",
                    help="print which terms, boundary operators, trackers and output (fields, "
                         "planes, interval) the scene uses and why, then exit without running")
+    r.add_argument("--resume", action="store_true",
+                   help="continue the run stored in the output file from its last state to "
+                        "run.t_end (raise it with --set run.t_end=...), appending to the file")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)
 

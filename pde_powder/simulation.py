@@ -22,12 +22,15 @@ from pde import FieldCollection
 from pde.solvers.base import ConvergenceError
 from pde.solvers import Controller
 from pde.trackers import ProgressTracker
+from pde.trackers.interrupts import ConstantInterrupts
 from threadpoolctl import threadpool_limits
 
 from .diagnostics import TRACKERS, InstabilityGuard, SimulationUnstable, make_tracker
-from .io import mark_output, open_output, plane_output, stored_fields
+from .io import (OutputLayoutError, mark_output, open_output, plane_output, read_resume_point,
+                 stored_fields)
 from .model import PowderFlowPDE, initial_state, make_grid
-from .scene import Scene, SceneError, plane_cells, scene_to_toml
+from .scene import Scene, SceneError, plane_cells, scene_to_dict, scene_to_toml
+from .scene.toml_io import scene_from_toml
 from .stepping import choose_dt, make_solver, resolve_stepper
 
 
@@ -71,10 +74,17 @@ class Simulation:
         progress: show a progress bar (default: ``scene.diagnostics.progress``)
         rate: ``"numba"`` or ``"numpy"`` implementation of the rate (numpy: the
             twin, for tests only)
+        resume: continue the run stored in ``output`` from its last state (at time
+            ``t_start``) to ``run.t_end``, appending to the file; the file must hold full
+            states of eps and v, written by the same scene (only ``run.t_end`` and
+            ``diagnostics.progress`` may differ)
     """
 
+    #: scene keys a resumed run may change
+    RESUME_MAY_CHANGE = ("run.t_end", "diagnostics.progress")
+
     def __init__(self, scene: Scene, output: str | Path | None = None, *,
-                 progress: bool | None = None, rate: str = "numba"):
+                 progress: bool | None = None, rate: str = "numba", resume: bool = False):
         self.scene = scene
         run = scene.run
         try:
@@ -100,10 +110,14 @@ class Simulation:
             self.state0 = initial_state(scene, self.grid)
         except ValueError as err:
             raise SceneError(str(err)) from err
-        self._check_initial_state()
         # diagnostics.fields = [] asks for no output: no file is written at all
         self.fields = scene.diagnostics.fields
         self.output = Path(output) if output is not None and self.fields else None
+        self.t_start = 0.0  # s
+        self.resumed_from = None
+        if resume:
+            self._resume_from_output()
+        self._check_initial_state()
         # diagnostics.planes: only these 2D slices of the fields are stored
         self.planes = None
         if scene.diagnostics.planes:
@@ -119,12 +133,36 @@ class Simulation:
         self.threads = 1 if n_cells < PARALLEL_MIN_CELLS else numba.config.NUMBA_NUM_THREADS
 
     # ------------------------------------------------------------------
+    def _resume_from_output(self) -> None:
+        """Replace the initial state with the output file's last state (checked first)."""
+        if self.output is None:
+            raise SceneError("resume: needs an output file to continue (and "
+                             "diagnostics.fields = ['eps', 'v'])")
+        try:
+            point = read_resume_point(self.output)
+        except OutputLayoutError as err:
+            raise SceneError(f"resume: {err}") from err
+        differ = _scene_differences(scene_from_toml(point.scene_toml), self.scene,
+                                    ignore=self.RESUME_MAY_CHANGE)
+        if differ:
+            raise SceneError(
+                f"resume: {self.output} was written by a different scene ({', '.join(differ)} "
+                f"differ); only {', '.join(self.RESUME_MAY_CHANGE)} may change")
+        t_end = self.scene.run.t_end
+        if not point.t < t_end * (1 - 1e-12):
+            raise SceneError(f"resume: {self.output} already reaches t = {point.t:.6g} s; "
+                             f"run.t_end = {t_end:.6g} s must be later")
+        self.state0.data[...] = point.data
+        self.t_start = point.t
+        self.resumed_from = point
+
     def _check_initial_state(self) -> None:
         eps = self.state0.data[0]
         eps_max = getattr(self.scene.material, "eps_max", math.inf)
-        if not (np.all(eps > 0) and np.all(eps < eps_max)):
+        if not (np.all(np.isfinite(self.state0.data)) and np.all(eps > 0)
+                and np.all(eps < eps_max)):
             raise SceneError(
-                f"initial state: eps in [{eps.min():.4g}, {eps.max():.4g}] is outside the "
+                f"{'resumed' if self.resumed_from else 'initial'} state: eps in [{eps.min():.4g}, {eps.max():.4g}] is outside the "
                 f"allowed range (0, eps_max={eps_max:g})")
 
     def initial_limits(self) -> dict[str, float]:
@@ -225,12 +263,16 @@ class Simulation:
         ordered = ([guard] if guard else []) + [t for n, t in trackers.items()
                                                  if n != "instability_guard"]
         storage = None
+        resumed = self.resumed_from is not None
         if self.output is not None:
             storage = open_output(self.output, scene_to_toml(scene), fields=self.fields,
-                                  planes=self.planes)
+                                  planes=self.planes, append=resumed)
             transformation = (stored_fields(self.fields) if self.planes is None
                               else self.planes.transformation)
-            ordered.append(storage.tracker(run.save_every, transformation=transformation))
+            # a resumed run does not store its first state again (the file has it)
+            every = (ConstantInterrupts(run.save_every, t_start=self.t_start + run.save_every)
+                     if resumed else run.save_every)
+            ordered.append(storage.tracker(every, transformation=transformation))
         ordered.extend(extra_trackers)
         adaptive_semi = run.adaptive and self.stepper.name == "semi-implicit"
         if self.progress:
@@ -249,7 +291,7 @@ class Simulation:
                              dt_max=run.dt_max if run.dt_max is not None else run.save_every,
                              dt_min=run.dt_min, breakpoints=self.breakpoints(),
                              **(solver_options or {}))
-        controller = Controller(solver, t_range=run.t_end, tracker=ordered)
+        controller = Controller(solver, t_range=(self.t_start, run.t_end), tracker=ordered)
         state = self.state0.copy()
         threads_before = numba.get_num_threads()
         numba.set_num_threads(self.threads)
@@ -359,7 +401,13 @@ class Simulation:
 
     def _finish_output(self, storage, controller, failure, wall) -> None:
         info = controller.info
+        before = self.resumed_from.segments if self.resumed_from is not None else []
+        segment = {"t_start": self.t_start, "t_end": info.get("t_final"), "wall_time_s": wall}
+        counts = getattr(controller.solver, "info", {}).get("semi_implicit", {})
+        segment.update({k: counts[k] for k in ("steps", "rejected", "picard_total",
+                                               "gmres_total") if k in counts})
         meta = {
+            "segments": [*before, segment],
             "stop_reason": failure or info.get("stop_reason", "unknown"),
             "successful": failure is None and bool(info.get("successful", False)),
             "t_final": info.get("t_final"),
@@ -369,6 +417,22 @@ class Simulation:
         }
         storage.close()
         mark_output(self.output, meta)
+
+
+def _flat(data: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def _scene_differences(a: Scene, b: Scene, ignore=()) -> list[str]:
+    """Dotted keys whose values differ between two scenes (keys in ``ignore`` skipped)."""
+    fa, fb = _flat(scene_to_dict(a)), _flat(scene_to_dict(b))
+    return sorted(k for k in set(fa) | set(fb) if k not in ignore and fa.get(k) != fb.get(k))
 
 
 def run_scene(scene: Scene, output: str | Path | None = None, **kwargs) -> RunResult:

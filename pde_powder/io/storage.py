@@ -10,7 +10,9 @@ coordinates in m, in the file. The file's attributes also hold ``layout``,
 ``scene_toml`` (the scene that produced it), ``versions`` (package versions),
 ``units``, ``fields`` and ``created``; plane files add ``plane_axis``,
 ``plane_grid_axes``, ``plane_cell_centres_m`` and ``planes``; after the run
-``stop_reason`` and the other entries of :func:`mark_output`.
+``stop_reason`` and the other entries of :func:`mark_output`, among them ``segments``:
+one ``{"t_start", "t_end", "wall_time_s"}`` per run that wrote to the file (a run
+continued with ``resume`` appends to the file and adds a segment).
 """
 
 from __future__ import annotations
@@ -121,10 +123,13 @@ def plane_output(grid: pde.CartesianGrid, planes: Sequence[tuple[int, int, float
 
 
 def open_output(path: str | Path, scene_toml: str, fields=("eps", "v"),
-                planes: PlaneOutput | None = None) -> pde.FileStorage:
+                planes: PlaneOutput | None = None, append: bool = False) -> pde.FileStorage:
     """A FileStorage that truncates ``path`` and records the scene, versions, the
-    names of the stored fields and, for a plane file, the planes."""
+    names of the stored fields and, for a plane file, the planes; with ``append`` it
+    keeps the file's states and attributes and adds to them (a resumed run)."""
     path = Path(path)
+    if append:
+        return pde.FileStorage(str(path), write_mode="append")
     path.parent.mkdir(parents=True, exist_ok=True)
     info = {
         "layout": "state" if planes is None else "planes",
@@ -142,6 +147,51 @@ def open_output(path: str | Path, scene_toml: str, fields=("eps", "v"),
 def read_output(path: str | Path) -> pde.FileStorage:
     """Open an output file read-only."""
     return pde.FileStorage(str(path), write_mode="readonly")
+
+
+@dataclass(frozen=True)
+class ResumePoint:
+    """The last stored state of a full-state output file, to continue a run from.
+
+    Attributes:
+        data: state data (4, nx, ny, nz): eps, then v (m/s)
+        t: its time (s)
+        scene_toml: the scene that wrote the file
+        segments: the runs that wrote to it so far (see :func:`mark_output`)
+        stop_reason: why the last of them ended
+    """
+
+    data: np.ndarray
+    t: float
+    scene_toml: str
+    segments: list
+    stop_reason: str
+
+
+def read_resume_point(path: str | Path) -> ResumePoint:
+    """Read the last stored state of ``path`` (layout "state" with both eps and v);
+    raises OutputLayoutError for a file a run cannot continue from."""
+    path = Path(path)
+    if not path.is_file():
+        raise OutputLayoutError(f"{path}: no such output file to resume from")
+    storage = read_output(path)
+    try:
+        info = dict(storage.info)
+        if output_layout(info) != "state" or list(info.get("fields", [])) != ["eps", "v"]:
+            raise OutputLayoutError(
+                f"{path}: resuming needs full states of eps and v (layout 'state', "
+                f"diagnostics.fields = ['eps', 'v']); it holds layout "
+                f"{output_layout(info)!r}, fields {info.get('fields')}")
+        n = len(storage)
+        if n == 0:
+            raise OutputLayoutError(f"{path}: holds no stored state to resume from")
+        data = np.array(storage.data[n - 1], dtype=float)
+        t = float(storage.times[n - 1])
+    finally:
+        storage.close()
+    return ResumePoint(data=data, t=t, scene_toml=info["scene_toml"],
+                       segments=list(info.get("segments", [])),
+                       stop_reason=str(info.get("stop_reason", "unknown")))
 
 
 @dataclass(frozen=True)

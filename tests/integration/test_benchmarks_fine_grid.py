@@ -28,3 +28,20 @@ def test_fine_grid_tiny(tmp_path):
     assert np.sign(fx["y_lo"]) == -np.sign(fx["y_hi"])
     assert data["max_speed_over_v0"] < 1.0
     assert out["history"] and len(out["history"]) >= data["steps"]
+
+
+def test_fine_grid_in_pieces_reports_every_segment(tmp_path):
+    from benchmarks import fine_grid
+    from pde_powder.scene.builtins import T
+
+    store = tmp_path / "run.h5"
+    first = fine_grid.run(tiny=True, out_dir=tmp_path, store=store)
+    second = fine_grid.run(tiny=True, out_dir=tmp_path, store=store, resume=True,
+                           t_end=T / 8)
+    assert first["t_final_s"] == second["t_start_s"] == T / 16
+    assert second["successful"] and second["t_final_s"] == T / 8
+    segs = second["segments"]
+    assert [s["t_start"] for s in segs] == [0.0, T / 16]
+    assert [s["steps"] for s in segs] == [first["steps"], second["steps"]]
+    assert second["segments_wall_s"] == sum(s["wall_time_s"] for s in segs)
+    assert second["segments_gmres_total"] == first["gmres_total"] + second["gmres_total"]

@@ -1,0 +1,91 @@
+"""A run continued from its output file (``resume``) equals the unbroken run."""
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from pde_powder.cli import main
+from pde_powder.io import read_output
+from pde_powder.scene import SceneError, load_scene
+from pde_powder.scene.builtins import V0
+from pde_powder.simulation import Simulation
+
+BOX = ["grid.cells=[3,16,5]", "run.save_every=0.01"]
+
+
+def _scene(t_end, *extra):
+    return load_scene("paper-box", BOX + [f"run.t_end={t_end}", *extra])
+
+
+def test_fixed_step_resume_is_the_unbroken_run(tmp_path):
+    fixed = ["run.adaptive=false", "run.dt=0.0025"]
+    Simulation(_scene(0.03, *fixed), tmp_path / "a.h5", progress=False).run()
+    resumed = Simulation(_scene(0.06, *fixed), tmp_path / "a.h5", progress=False,
+                         resume=True)
+    assert resumed.t_start == pytest.approx(0.03)
+    res = resumed.run()
+    whole = Simulation(_scene(0.06, *fixed), tmp_path / "b.h5", progress=False).run()
+    np.testing.assert_allclose(res.state.data, whole.state.data, rtol=0, atol=1e-13)
+    a, b = read_output(tmp_path / "a.h5"), read_output(tmp_path / "b.h5")
+    # every stored time once, the same states as the unbroken file
+    np.testing.assert_allclose(a.times, np.arange(7) * 0.01, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(a.times), np.asarray(b.times), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(a.data), np.asarray(b.data), rtol=0, atol=1e-13)
+    segments = a.info["segments"]
+    assert [s["t_start"] for s in segments] == pytest.approx([0.0, 0.03])
+    assert [s["t_end"] for s in segments] == pytest.approx([0.03, 0.06])
+    assert a.info["successful"] and a.info["t_final"] == pytest.approx(0.06)
+    a.close(), b.close()
+
+
+def test_adaptive_resume_stays_within_the_step_tolerance(tmp_path):
+    # the adaptive step restarts small at the resume point, so the step sequence differs;
+    # both runs must stay as close to a tight-tolerance run as the controller promises
+    Simulation(_scene(0.03), tmp_path / "a.h5", progress=False).run()
+    res = Simulation(_scene(0.06), tmp_path / "a.h5", progress=False, resume=True).run()
+    whole = Simulation(_scene(0.06), None, progress=False).run()
+    tight = Simulation(_scene(0.06, "run.tolerance=1e-5"), None, progress=False).run()
+    for r in (res, whole):
+        assert np.abs(r.state.data[1:] - tight.state.data[1:]).max() < 2e-3 * V0
+        # run.tolerance (1e-3) relative to eps ~ 0.55
+        assert np.abs(r.state.data[0] - tight.state.data[0]).max() < 5e-4
+    # mass conserved across the break: the resumed run starts from the stored eps
+    assert res.state.data[0].sum() == pytest.approx(whole.state.data[0].sum(), rel=1e-13)
+
+
+def test_resume_refuses_what_it_cannot_continue(tmp_path):
+    out = tmp_path / "a.h5"
+    with pytest.raises(SceneError, match="no such output file"):
+        Simulation(_scene(0.02), out, progress=False, resume=True)
+    Simulation(_scene(0.02), out, progress=False).run()
+    with pytest.raises(SceneError, match=r"already reaches t = 0\.02 s; run\.t_end"):
+        Simulation(_scene(0.02), out, progress=False, resume=True)
+    with pytest.raises(SceneError, match=r"different scene \(grid\.cells, run\.cfl differ\)"):
+        Simulation(load_scene("paper-box", ["grid.cells=[3,16,6]", "run.save_every=0.01",
+                                            "run.t_end=0.04", "run.cfl=0.3"]),
+                   out, progress=False, resume=True)
+    with pytest.raises(SceneError, match="needs an output file"):
+        Simulation(_scene(0.04), None, progress=False, resume=True)
+    planes = tmp_path / "p.h5"
+    plane = 'diagnostics.planes=[{axis="z", index=2}]'
+    Simulation(_scene(0.02, plane), planes, progress=False).run()
+    with pytest.raises(SceneError, match="layout 'state'.*holds layout 'planes'"):
+        Simulation(_scene(0.04, plane), planes, progress=False, resume=True)
+    # nothing refused was written
+    with h5py.File(out, "r") as f:
+        assert len(f["times"]) == 3 and len(json.loads(f.attrs["segments"])) == 1
+
+
+def test_cli_resume(tmp_path, capsys):
+    out = str(tmp_path / "a.h5")
+    args = ["run", "paper-box", "--quiet", "--out", out] + sum((["--set", o] for o in BOX), [])
+    assert main(args + ["--set", "run.t_end=0.02"]) == 0
+    capsys.readouterr()
+    assert main(args + ["--set", "run.t_end=0.04", "--resume"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["t_start_s"] == pytest.approx(0.02)
+    assert summary["t_final_s"] == pytest.approx(0.04)
+    assert main(args + ["--no-out", "--resume", "--set", "run.t_end=0.06"]) == 2
+    assert "--resume: needs the output file" in capsys.readouterr().err
