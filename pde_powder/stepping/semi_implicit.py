@@ -44,6 +44,7 @@ from scipy.sparse.linalg import LinearOperator, gmres
 from ..physics import fv_kernel as K
 from ..physics import viscous_ops as V
 from ..physics.pressure_ops import PressureOperators
+from . import krylov
 from .preconditioners import make_preconditioner
 
 #: rejected adaptive steps in a row that end a run (ConvergenceError) instead of looping
@@ -96,6 +97,9 @@ class SemiImplicitSolver(SolverBase):
             ``v^n + dt (dv/dt)_last`` (the last accepted step's rate) instead of v^n: the
             first viscosities are closer to the converged ones (about 15 % fewer Picard
             iterations on the paper box); the converged step does not depend on it
+        krylov: ``"numba"`` (:func:`.krylov.gmres`: scipy's algorithm and stopping rule
+            with threaded, fused Gram-Schmidt) or ``"scipy"``
+            (:func:`scipy.sparse.linalg.gmres`)
         backend: ignored (always the numpy loop around compiled kernels)
     """
 
@@ -106,7 +110,7 @@ class SemiImplicitSolver(SolverBase):
                  anderson: int = 4, implicit_pressure: bool = False,
                  pressure_theta: float = 0.5, preconditioner: str = "amg", rebuild_iters: int = 25,
                  reuse_steps: int = 5, gmres_restart: int = 10,
-                 extrapolate: bool = True,
+                 extrapolate: bool = True, krylov: str = "numba",
                  adaptive: bool = False, tolerance: float = 1e-3, cfl: float = 0.5,
                  v_ref: float = 0.0, dt_max: float = math.inf, dt_min: float = 1e-9,
                  breakpoints: tuple = (), **kwargs):
@@ -125,6 +129,9 @@ class SemiImplicitSolver(SolverBase):
         self.reuse_steps = reuse_steps
         self.gmres_restart = gmres_restart
         self.extrapolate = extrapolate
+        if krylov not in ("numba", "scipy"):
+            raise ValueError(f"krylov: {krylov!r} is not 'numba' or 'scipy'")
+        self.krylov = krylov
         self.picard_tol = picard_tol
         self.picard_max = picard_max
         self.linear_rtol = linear_rtol
@@ -173,6 +180,7 @@ class SemiImplicitSolver(SolverBase):
         rebuild_iters = self.rebuild_iters
         reuse_steps = self.reuse_steps
         restart = self.gmres_restart
+        own_krylov = self.krylov == "numba"
         age = [0]  # sub-steps since the last preconditioner setup
         stats["retries"] = 0
         stats["precond_setups"] = 0
@@ -258,10 +266,15 @@ class SemiImplicitSolver(SolverBase):
                 def callback(_):
                     count[0] += 1
 
-                A = LinearOperator((n, n), matvec=matvec, dtype=float)
-                sol, info = gmres(A, b.ravel(), x0=x.ravel(), rtol=rtol, atol=0.0, restart=restart,
-                                  maxiter=200, M=precond.operator(), callback=callback,
-                                  callback_type="pr_norm")
+                if own_krylov:
+                    sol, info = krylov.gmres(matvec, precond.apply, b.ravel(), x.ravel(),
+                                             rtol=rtol, restart=restart, maxiter=200,
+                                             callback=callback)
+                else:
+                    A = LinearOperator((n, n), matvec=matvec, dtype=float)
+                    sol, info = gmres(A, b.ravel(), x0=x.ravel(), rtol=rtol, atol=0.0,
+                                      restart=restart, maxiter=200, M=precond.operator(),
+                                      callback=callback, callback_type="pr_norm")
                 iterations = count[0]
                 last_count = iterations
                 if info != 0:
