@@ -18,12 +18,12 @@ One step from t to t + dt (first order in time):
    conserved to round-off and the viscous limit no longer applies.
 
 The linear systems ``eps x - (dt/rho_s) f_visc(x) [- grad-div] = b`` are solved
-matrix-free by scipy's restarted GMRES (the discrete operator with averaged cross
-derivatives is not symmetric) with a Jacobi or AMG preconditioner
-(:mod:`.preconditioners`); the operator is one numba pass of
-:mod:`pde_powder.physics.viscous_ops` plus the fused grad-div kernel. A GMRES of our own
-with numba Gram-Schmidt (tried, same iteration counts) was within 2 % of scipy's time on
-the 2 mm grid, so scipy's well-kept solver stays.
+matrix-free by restarted GMRES (the discrete operator with averaged cross derivatives is
+not symmetric) with a Jacobi or AMG preconditioner (:mod:`.preconditioners`); the operator
+is one numba pass of :mod:`pde_powder.physics.viscous_ops` plus the fused grad-div kernel.
+The GMRES is :func:`.krylov.gmres`: scipy's algorithm and stopping rule with threaded,
+fused Gram-Schmidt, 14 % faster than scipy's on the 1 mm grid for the same iterations
+(``krylov="scipy"`` selects scipy's).
 
 Step-size control: with ``adaptive`` the controller of :meth:`SemiImplicitSolver.
 step_size_control` (error estimate, target Courant number, Picard effort; a failed solve is
