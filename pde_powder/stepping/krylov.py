@@ -31,16 +31,22 @@ _BLOCKS = 64  # partial sums per dot-product sweep (more than the threads, for b
 REORTHOGONALISE = 1e-3
 
 
+@numba.njit(cache=True, inline="always")
+def _block(blk, n):
+    """Index range [lo, hi) of block ``blk`` of ``_BLOCKS`` over ``n`` entries."""
+    size = (n + _BLOCKS - 1) // _BLOCKS
+    lo = min(n, blk * size)
+    return lo, min(n, lo + size)
+
+
 @numba.njit(cache=True, parallel=True, fastmath=True)
 def basis_dots(basis, m, w, out):
     """``out[k] = basis[k] . w`` for ``k < m`` in one sweep over memory (blocks of ``w``
     small enough to stay in cache while each basis vector streams past)."""
     n = w.size
     partial = np.zeros((_BLOCKS, m))
-    size = (n + _BLOCKS - 1) // _BLOCKS
     for blk in numba.prange(_BLOCKS):
-        lo = blk * size
-        hi = min(n, lo + size)
+        lo, hi = _block(blk, n)
         for k in range(m):
             s = 0.0
             for i in range(lo, hi):
@@ -63,10 +69,8 @@ def subtract_projection(basis, m, h, w):
     """``w -= sum_k h[k] basis[k]`` (k < m) in place; returns ``|w|^2`` after it."""
     n = w.size
     partial = np.zeros(_BLOCKS)
-    size = (n + _BLOCKS - 1) // _BLOCKS
     for blk in numba.prange(_BLOCKS):
-        lo = blk * size
-        hi = min(n, lo + size)
+        lo, hi = _block(blk, n)
         for k in range(m):
             hk = h[k]
             for i in range(lo, hi):
@@ -108,10 +112,8 @@ def norm2(w):
 def add_combination(basis, m, y, x):
     """``x += sum_k y[k] basis[k]`` (k < m) in place."""
     n = x.size
-    size = (n + _BLOCKS - 1) // _BLOCKS
     for blk in numba.prange(_BLOCKS):
-        lo = blk * size
-        hi = min(n, lo + size)
+        lo, hi = _block(blk, n)
         for k in range(m):
             yk = y[k]
             for i in range(lo, hi):
