@@ -119,7 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the exit code (2 for bad input, 3 for an unstable run)."""
+    """Entry point; returns the exit code (2 for bad input, 3 for an unstable run, 130 for
+    a run stopped by Ctrl-C, its output kept)."""
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     from .diagnostics.trackers import SimulationUnstable
@@ -133,6 +134,9 @@ def main(argv: list[str] | None = None) -> int:
     except SimulationUnstable as err:
         print(f"pde-powder: {err}", file=sys.stderr)
         return 3
+    except KeyboardInterrupt as err:
+        print(f"pde-powder: {err or 'interrupted'}", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

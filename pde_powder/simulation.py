@@ -42,6 +42,15 @@ MAX_STEPS = 1e9
 (at a microsecond per step that is a quarter of an hour; such a run looks hung)"""
 
 
+INTERRUPTED_PYPDE = "User interrupted simulation"
+STOP_INTERRUPTED = "interrupted (SIGINT / Ctrl-C)"
+"""str: ``stop_reason`` of an interrupted run"""
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """A run stopped by Ctrl-C / SIGINT after its output file was closed and marked."""
+
+
 @dataclass
 class RunResult:
     """What a finished run returns.
@@ -297,6 +306,7 @@ class Simulation:
         numba.set_num_threads(self.threads)
         t0 = time.perf_counter()
         solver_failure = None
+        interrupted = False
         final = None
         try:
             dt_first = self.dt
@@ -314,12 +324,25 @@ class Simulation:
         except ConvergenceError as exc:
             # the semi-implicit stepper gave up (Picard/GMRES/step control): an unstable run
             solver_failure = f"the stepper failed to converge: {exc}"
+        except SystemError as exc:
+            # Ctrl-C inside a numba call surfaces as a SystemError caused by the interrupt
+            if not isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
+                raise
+            interrupted = True
+        except KeyboardInterrupt:
+            interrupted = True
         finally:
             wall = time.perf_counter() - t0
             numba.set_num_threads(threads_before)
             failure = (guard.failure if guard is not None else None) or solver_failure
+            # py-pde ends its loop itself on an interrupt between steps
+            interrupted = interrupted or controller.info.get("stop_reason") == INTERRUPTED_PYPDE
             if storage is not None:
-                self._finish_output(storage, controller, failure, wall)
+                self._finish_output(storage, controller, failure, wall, interrupted)
+        if interrupted:
+            where = (f"; output so far kept in {self.output}, continue it with resume"
+                     if self.output else "")
+            raise RunInterrupted(f"run interrupted after {wall:.1f} s wall{where}")
         result = RunResult(state=final if final is not None else state, trackers=trackers,
                            dt=self.dt, limits=self.limits, wall_time=wall,
                            info=controller.diagnostics, output=self.output)
@@ -399,22 +422,31 @@ class Simulation:
                          f"{', '.join(p['labels'])}")
         return lines
 
-    def _finish_output(self, storage, controller, failure, wall) -> None:
+    def _finish_output(self, storage, controller, failure, wall, interrupted=False) -> None:
         info = controller.info
         before = self.resumed_from.segments if self.resumed_from is not None else []
-        segment = {"t_start": self.t_start, "t_end": info.get("t_final"), "wall_time_s": wall}
+        n = len(storage)
+        t_stored = float(storage.times[n - 1]) if n else None
+        # t_end: how far the run computed (unknown after an interrupt inside a step);
+        # t_stored: the last stored state, where a resumed run starts
+        segment = {"t_start": self.t_start, "t_end": None if interrupted else info.get("t_final"),
+                   "t_stored": t_stored, "wall_time_s": wall}
         counts = getattr(controller.solver, "info", {}).get("semi_implicit", {})
         segment.update({k: counts[k] for k in ("steps", "rejected", "picard_total",
                                                "gmres_total") if k in counts})
         meta = {
             "segments": [*before, segment],
-            "stop_reason": failure or info.get("stop_reason", "unknown"),
-            "successful": failure is None and bool(info.get("successful", False)),
+            "stop_reason": failure or (STOP_INTERRUPTED if interrupted
+                                       else info.get("stop_reason", "unknown")),
+            "successful": failure is None and not interrupted and bool(info.get("successful", False)),
             "t_final": info.get("t_final"),
             "dt": self.dt,
             "stepper": self.stepper.name,
             "wall_time_s": wall,
         }
+        # py-pde writes the file's info attributes (scene, layout, fields) when writing ends,
+        # which an exception through its loop skips
+        storage.end_writing()
         storage.close()
         mark_output(self.output, meta)
 

@@ -27,7 +27,7 @@ BACKENDS = ("numba", "numpy")
 PRESSURE_TREATMENTS = ("implicit", "explicit")
 #: run.preconditioner of the semi-implicit stepper (the registry of
 #: pde_powder.stepping.preconditioners; a test keeps the two equal)
-PRECONDITIONER_NAMES = ("amg", "jacobi")
+PRECONDITIONER_NAMES = ("amg", "jacobi", "sgs")
 DEFAULT_TRACKERS = ("mass_drift", "max_speed", "instability_guard")
 STORED_FIELDS = ("eps", "v")
 #: axes a stored plane can be normal to
@@ -220,7 +220,7 @@ class Run:
     linearised pressure in the implicit solve, the step is bound by advection only;
     "explicit": bound by the acoustic limit), pressure_theta (implicit weight theta in
     [0.5, 1] of the new pressure: 1 = backward Euler, damps acoustic waves; 0.5 = Crank-
-    Nicolson, keeps them), preconditioner ("jacobi" | "amg") and,
+    Nicolson, keeps them), preconditioner ("sgs" | "jacobi" | "amg") and,
     with adaptive = true, tolerance (local error of a step relative to the wall speed),
     cfl (target Courant number of the actual velocity), dt_max and dt_min (s)."""
 
@@ -236,7 +236,7 @@ class Run:
     linear_rtol: float = 1e-8
     pressure: str = "explicit"
     pressure_theta: float = 0.5
-    preconditioner: str = "jacobi"
+    preconditioner: str = "sgs"
     dt_max: float | None = None
     dt_min: float = 1e-9
     backend: str = "numpy"

@@ -32,6 +32,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import LinearOperator
 
 from ..physics.fv_kernel import BC_FREE_SURFACE, BC_PERIODIC
+from .gauss_seidel import block_sgs, face_weights
 
 
 def _face_weight(faces, a: int, c: int) -> np.ndarray:
@@ -99,6 +100,7 @@ class Preconditioner:
     """Base: ``update`` with the current face viscosities, then ``operator`` for GMRES."""
 
     name = "base"
+    rebuild_every_iterate = True  # cheap setups follow every Picard iterate
 
     def __init__(self, shape, dx, bc_kind):
         self.shape = tuple(shape)
@@ -173,6 +175,7 @@ class AMGPreconditioner(Preconditioner):
     """
 
     name = "amg"
+    rebuild_every_iterate = False  # the hierarchy is reused (see the stepper)
 
     def update(self, eps, faces, scale, extra=None) -> None:
         import pyamg
@@ -220,8 +223,35 @@ class AMGPreconditioner(Preconditioner):
                                for c in range(3)])
 
 
+class SGSPreconditioner(Preconditioner):
+    """One block symmetric Gauss-Seidel sweep per component on the compact operator plus
+    the grad-div diagonal (:mod:`.gauss_seidel`: natural order inside ``blocks`` slabs
+    along y, threaded over components and slabs). Its setup is the diagonal only (as
+    Jacobi's) and the face weights, set up again for every Picard iterate."""
+
+    name = "sgs"
+    blocks = 2  # 6 equal tasks: even on 2 or 3 threads; more slabs weaken the sweep
+
+    def update(self, eps, faces, scale, extra=None) -> None:
+        diag = compact_diagonal(eps, self.dx, faces, scale, self.bc_kind)
+        if extra is not None:
+            diag += np.stack([m.diagonal().reshape(eps.shape) for m in extra])
+        self.inv_diag = 1.0 / diag
+        self.weights = face_weights(faces, scale / self.dx ** 2)
+        self.periodic = np.array([self.bc_kind[2 * a] == BC_PERIODIC for a in range(3)])
+        if not hasattr(self, "_x"):
+            self._x = np.empty((3,) + self.shape)
+            self._snap = np.empty((3,) + self.shape)
+        self.setups += 1
+
+    def apply(self, r):
+        block_sgs(r.reshape((3,) + self.shape), self.inv_diag, *self.weights, self.periodic,
+                  min(self.blocks, self.shape[1]), self._x, self._snap)
+        return self._x.ravel().copy()
+
+
 PRECONDITIONERS: dict[str, type[Preconditioner]] = {
-    cls.name: cls for cls in (JacobiPreconditioner, AMGPreconditioner)
+    cls.name: cls for cls in (JacobiPreconditioner, SGSPreconditioner, AMGPreconditioner)
 }
 """dict: ``run.preconditioner`` name -> class"""
 

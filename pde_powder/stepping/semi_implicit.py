@@ -244,11 +244,11 @@ class SemiImplicitSolver(SolverBase):
                 trial[1:] = x
                 V.face_viscosities(trial, t1, dx, mat, kind, par, *faces)
                 b = rhs0 + scale * V.viscous_force(zeros, t1, dx, kind, par, *faces)
-                # Jacobi is rebuilt for every Picard iterate (cheap); AMG's setup is reused
+                # Jacobi and SGS are set up for every Picard iterate (cheap); AMG's setup is reused
                 # across iterates and steps until a solve needs more than rebuild_iters
                 # iterations or it is reuse_steps steps old: a stale hierarchy is still a
                 # good preconditioner while the viscosities change slowly
-                if (precond.name == "jacobi" or last_count > rebuild_iters or not precond.setups
+                if (precond.rebuild_every_iterate or last_count > rebuild_iters or not precond.setups
                         or (it == 1 and age[0] >= reuse_steps)):
                     precond.update(eps0, faces, scale, extra)
                     age[0] = 0

@@ -10,7 +10,8 @@ from pde_powder.cli import main
 from pde_powder.io import read_output
 from pde_powder.scene import SceneError, load_scene
 from pde_powder.scene.builtins import V0
-from pde_powder.simulation import Simulation
+from pde_powder.simulation import STOP_INTERRUPTED, RunInterrupted, Simulation
+from pde.trackers import CallbackTracker
 
 BOX = ["grid.cells=[3,16,5]", "run.save_every=0.01"]
 
@@ -89,3 +90,50 @@ def test_cli_resume(tmp_path, capsys):
     assert summary["t_final_s"] == pytest.approx(0.04)
     assert main(args + ["--no-out", "--resume", "--set", "run.t_end=0.06"]) == 2
     assert "--resume: needs the output file" in capsys.readouterr().err
+
+
+def _interrupt_at(t_stop):
+    def callback(state, t):
+        if t >= t_stop - 1e-12:
+            raise KeyboardInterrupt
+    return CallbackTracker(callback, interrupts=0.01)
+
+
+@pytest.mark.parametrize("where", ["between steps", "inside a numba call"])
+def test_interrupted_run_keeps_its_output_and_resumes(tmp_path, monkeypatch, where):
+    out = tmp_path / "a.h5"
+    sim = Simulation(_scene(0.05), out, progress=False)
+    if where == "between steps":
+        trackers = [_interrupt_at(0.02)]  # after the state at 0.02 s is stored
+    else:
+        # Ctrl-C inside a compiled kernel reaches Python as a SystemError caused by it
+        # (the first linear solve after the state at 0.02 s is stored)
+        from pde_powder.stepping import krylov
+        real, armed = krylov.gmres, []
+
+        def gmres(*args, **kwargs):
+            if armed:
+                try:
+                    raise KeyboardInterrupt
+                except KeyboardInterrupt as exc:
+                    raise SystemError("returned a result with an exception set") from exc
+            return real(*args, **kwargs)
+
+        monkeypatch.setattr(krylov, "gmres", gmres)
+        trackers = [CallbackTracker(lambda state, t: armed.append(t) if t >= 0.02 - 1e-12
+                                    else None, interrupts=0.01)]
+    with pytest.raises(RunInterrupted, match="continue it with resume"):
+        sim.run(trackers)
+    monkeypatch.undo()
+    st = read_output(out)
+    n = len(st)
+    assert n >= 2 and st.info["stop_reason"] == STOP_INTERRUPTED and not st.info["successful"]
+    (seg,) = st.info["segments"]
+    assert seg["t_stored"] == pytest.approx(float(st.times[n - 1]))
+    st.close()
+    res = Simulation(_scene(0.05), out, progress=False, resume=True).run()
+    st = read_output(out)
+    np.testing.assert_allclose(st.times, np.arange(6) * 0.01, atol=1e-12)
+    assert st.info["successful"] and len(st.info["segments"]) == 2
+    st.close()
+    assert np.all(np.isfinite(res.state.data))

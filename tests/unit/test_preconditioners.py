@@ -1,14 +1,17 @@
-"""The AMG preconditioner's own V-cycle against pyamg's solver loop, and the preconditioners
-with the implicit-pressure blocks."""
+"""The AMG preconditioner's own V-cycle against pyamg's solver loop, the SGS kernel against
+its twin, and the preconditioners with the implicit-pressure blocks."""
 
 import numpy as np
 import pyamg
+import pytest
 import scipy.sparse as sp
 
 from pde_powder.physics import fv_kernel as K
 from pde_powder.physics import viscous_ops as V
 from pde_powder.physics.pressure_ops import PressureOperators
-from pde_powder.stepping.preconditioners import AMGPreconditioner, compact_matrices
+from pde_powder.stepping.gauss_seidel import block_sgs_numpy, face_weights, face_weights_numpy
+from pde_powder.stepping.preconditioners import (AMGPreconditioner, JacobiPreconditioner,
+                                                 SGSPreconditioner, compact_matrices)
 
 from .test_kernel import BC_CASES, _boundaries, _material, _random_state
 
@@ -62,3 +65,63 @@ def test_amg_preconditioned_gmres_solves_the_compact_system_with_pressure_blocks
         counts[name] = (n[0], info, np.linalg.norm(A @ x - b) / np.linalg.norm(b))
     assert counts["amg"][1] == 0 and counts["amg"][2] < 1e-7
     assert counts["amg"][0] * 3 < counts["none"][0], counts
+
+
+@pytest.mark.parametrize("bcs", BC_CASES)
+@pytest.mark.parametrize("blocks", [1, 2, 3])
+@pytest.mark.parametrize("shape", [(5, 7, 6), (1, 9, 1), (4, 2, 3)])
+def test_block_sgs_kernel_equals_its_twin(bcs, blocks, shape):
+    """The numba sweep (stencil from the face viscosities) equals the same block
+    Gauss-Seidel run by pyamg on the assembled compact matrices, on every boundary case,
+    with periodic axes of one cell, slabs of one cell and with the grad-div diagonal."""
+    rng = np.random.default_rng(31)
+    state = _random_state(rng, shape)
+    bc_kind, bc_par = _boundaries(bcs)
+    faces = V.face_arrays(shape)
+    V.face_viscosities(state, 0.3, DX, _material(K.KIND_POWDER), bc_kind, bc_par, *faces)
+    extra_diag = rng.uniform(0.0, 2.0, (3,) + shape)
+    pre = SGSPreconditioner(shape, DX, bc_kind)
+    pre.blocks = blocks
+    extra = [sp.diags(extra_diag[c].ravel()) for c in range(3)]
+    pre.update(state[0], faces, 1e-4, extra)
+    mats = [m + e for m, e in zip(compact_matrices(state[0], DX, faces, 1e-4, bc_kind), extra)]
+    r = rng.standard_normal(3 * state[0].size)
+    got = pre.apply(r).reshape((3,) + shape)
+    ref = block_sgs_numpy(r.reshape((3,) + shape), mats, shape, min(blocks, shape[1]))
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-14 * np.abs(ref).max())
+    # a linear operator (GMRES needs a fixed preconditioner)
+    r2 = rng.standard_normal(r.size)
+    np.testing.assert_allclose(pre.apply(2.0 * r - r2), 2.0 * pre.apply(r) - pre.apply(r2),
+                               rtol=1e-10, atol=1e-12 * np.abs(ref).max())
+
+
+def test_sgs_is_a_better_preconditioner_than_jacobi():
+    """On the compact system with the pressure blocks, SGS-preconditioned GMRES needs
+    fewer iterations than Jacobi-preconditioned GMRES (both reach 1e-8)."""
+    from scipy.sparse.linalg import gmres
+
+    state, faces, bc_kind, _ = _compact()
+    shape = state.shape[1:]
+    ops = PressureOperators(shape, DX, bc_kind)
+    extra = [-b for b in ops.grad_div(state[0], np.full(shape, 1e4), 1e-6).diagonal_blocks()]
+    A = sp.block_diag([m + e for m, e in zip(compact_matrices(state[0], DX, faces, 1e-2, bc_kind),
+                                              extra)]).tocsr()
+    b = np.random.default_rng(24).standard_normal(A.shape[0])
+    counts = {}
+    for cls in (JacobiPreconditioner, SGSPreconditioner):
+        pre = cls(shape, DX, bc_kind)
+        pre.update(state[0], faces, 1e-2, extra)
+        n = [0]
+        x, info = gmres(A, b, rtol=1e-8, atol=0.0, restart=10, maxiter=100, M=pre.operator(),
+                        callback=lambda _: n.__setitem__(0, n[0] + 1), callback_type="pr_norm")
+        assert info == 0 and np.linalg.norm(A @ x - b) <= 1e-8 * np.linalg.norm(b)
+        counts[cls.name] = n[0]
+    assert counts["sgs"] < 0.75 * counts["jacobi"], counts
+
+
+def test_face_weights_kernel_equals_its_twin():
+    rng = np.random.default_rng(41)
+    faces = [rng.uniform(0.0, 3.0, (2,) + shp) for shp in ((5, 4, 3), (4, 5, 3), (4, 4, 4))]
+    s = np.array([2.0, 0.5, 3.0])
+    for got, ref in zip(face_weights(faces, s), face_weights_numpy(faces, s)):
+        np.testing.assert_allclose(got, ref, rtol=1e-14)
