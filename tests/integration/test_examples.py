@@ -41,7 +41,8 @@ def check_state(sim, result, storage=None):
     assert abs(result.state.data[0].sum() - m0) < 1e-12 * m0
 
 
-@pytest.mark.parametrize("name", ["paper_box", "wall_speed_variation", "glycerin_verification"])
+@pytest.mark.parametrize("name", ["paper_box", "wall_speed_variation", "glycerin_verification",
+                                  "long_run_in_pieces"])
 def test_example_has_docstring_setup_and_main(name):
     module = load_example(name)
     doc = module.__doc__ or ""
@@ -127,3 +128,23 @@ def test_plates_tiny():
     v0 = scene.walls.y_lo.speed
     vx = result.state.data[1, 0, :, 0]
     assert np.all(np.abs(vx) < v0) and vx[0] > 0 > vx[-1]  # dragged by +v0 / -v0 walls
+
+
+def test_long_run_in_pieces_tiny(tmp_path):
+    """Three pieces give one file with every stored time once, one segment per piece, and
+    the mass of the first state (the pieces join without loss)."""
+    module = load_example("long_run_in_pieces")
+    out = tmp_path / "long.h5"
+    over = {"grid.cells": TINY, "run.save_every": 0.01}
+    segments = module.run_in_pieces(0.03, 0.01, over, out, log=lambda *_: None)
+    assert [s["t_start"] for s in segments] == pytest.approx([0.0, 0.01, 0.02])
+    st = pde.FileStorage(str(out), write_mode="read_only")
+    try:
+        np.testing.assert_allclose(st.times, [0.0, 0.01, 0.02, 0.03], atol=1e-12)
+        data = np.asarray(st.data)
+        assert st.info["successful"]
+    finally:
+        st.close()
+    np.testing.assert_allclose(data[:, 0].sum(axis=(1, 2, 3)), data[0, 0].sum(), rtol=1e-13)
+    # run again: nothing left to do, the file is unchanged
+    assert len(module.run_in_pieces(0.03, 0.01, over, out, log=lambda *_: None)) == 3
