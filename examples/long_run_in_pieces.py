@@ -14,15 +14,18 @@ What it shows
     command line: ``pde-powder run paper-box --out long-run.h5 --resume``.
 
 How to run
-    python examples/long_run_in_pieces.py                        # 5 x 40 x 9, 2T in 4 pieces
-    python examples/long_run_in_pieces.py --cells 14 112 26      # the 2 mm grid
+    python examples/long_run_in_pieces.py --cells 5 40 9         # a quick look: 2T in 4 pieces
+    python examples/long_run_in_pieces.py                        # the scene's 2 mm grid
+    python examples/long_run_in_pieces.py --cells 28 224 51      # the paper's 1 mm grid (hours)
     python examples/long_run_in_pieces.py --t-end 7.04 --piece 1.76   # four periods
 
 How long it takes
-    The default (5 x 40 x 9 cells, two periods in pieces of T/2) takes
-    TODO-MEASURE, plus numba compilation on the first run. Each piece
-    restarts the adaptive step small, which costs a few extra steps. On the
-    2 mm grid expect about the unbroken run's 8-9 minutes.
+    ``--cells 5 40 9`` (two periods in pieces of T/2): 10.3 s of solver time
+    in the four pieces, against 12.4 s for the unbroken run (measured on the
+    development machine, one thread, after the numba kernels are cached).
+    Each piece restarts the adaptive step small, which costs a few extra
+    steps. The 2 mm grid: about the unbroken run's 6.6 minutes (not timed in
+    pieces).
 """
 
 from __future__ import annotations

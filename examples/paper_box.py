@@ -2,33 +2,32 @@
 
 What it shows
     The built-in scene ``paper-box``: powder (frictional plastic-potential
-    rheology, viscosity capped at ``mu_cap`` = 100 Pa s) in the 2.79 x 22.36 x
+    rheology with the paper's uncapped viscosity) in the 2.79 x 22.36 x
     5.08 cm box. The walls y = 0 and y = L slide along x in antiphase
     (+v0 / -v0, v0 = 13 cm/s) as a square wave of period T = 1.76 s. The side
     walls and the floor are no-slip and the top is a free surface. The powder
-    starts at rest from the hydrostatic eps profile. The script runs the scene
-    on its built-in grid (5 x 40 x 9 cells), writes the stored states to
-    ``paper-box.h5`` and the paper's Figs. 3-12 plus ``dead_zone.csv`` to
-    ``paper-box-figures/``. It then prints eps in the cell nearest the box
-    centre (W/2, L/2, H/2) before and after the run, the relative mass drift
-    and the largest speed |v|.
+    starts at rest from the hydrostatic eps profile and runs two periods with
+    the adaptive semi-implicit stepper (implicit viscous stress, implicit
+    linearised pressure). The script runs the scene on its built-in grid
+    (14 x 112 x 26 cells, 2 mm), writes the stored states to ``paper-box.h5`` and the
+    paper's Figs. 3-12 plus ``dead_zone.csv`` to ``paper-box-figures/``. It
+    then prints eps in the cell nearest the box centre (W/2, L/2, H/2) before
+    and after the run, the relative mass drift and the largest speed |v|.
 
 How to run
-    python examples/paper_box.py            # one period, t_end = T = 1.76 s
+    python examples/paper_box.py            # two periods, t_end = 2T = 3.52 s
     python examples/paper_box.py --quick    # smoke run, t_end = T/8 = 0.22 s
 
     Both write ``paper-box.h5`` and ``paper-box-figures/`` into the current
     folder.
 
 How long it takes
-    The explicit powder step is set by the capped viscous limit:
-    dt = 5.07e-6 s, so one period is about 3.5e5 RK4 steps. On the development
-    machine (one free core) a step took 1.4-1.6 ms, measured over runs of
-    1085 and 3944 steps. From that, one period takes an estimated 8-9 minutes,
-    and ``--quick`` (4.3e4 steps) an estimated 60-70 s. These are estimates,
-    not measured full runs. The figures add about 3 s (measured). If the numba
-    kernels are not cached yet, the first run needs another 20-40 s to compile
-    them.
+    Measured on the development machine (2 cores, 2 numba threads, nothing else
+    running): the two periods on 14 x 112 x 26 cells took 397 s of solver time
+    (6.6 min; 898 steps, 5562 Picard and 77 364 GMRES iterations), the figures
+    3 s more. ``--quick`` is not timed: it holds the start-up transient, whose
+    short steps make it dearer than its eighth of the run. If the numba kernels
+    are not cached yet, the first run needs another 20-40 s to compile them.
 """
 
 from __future__ import annotations
@@ -76,8 +75,10 @@ def main(argv=None) -> None:
     overrides = {"run.t_end": T / 8} if args.quick else {}
     sim = setup(overrides, output=output)
     run = sim.scene.run
-    print(f"{SCENE}: grid {sim.grid.shape}, dt = {sim.dt:.3g} s, "
-          f"{math.ceil(run.t_end / sim.dt - 1e-9)} steps to t = {run.t_end:.4g} s")
+    steps = ("adaptive steps" if run.adaptive
+             else f"{math.ceil(run.t_end / sim.dt - 1e-9)} steps")
+    print(f"{SCENE}: grid {sim.grid.shape}, stepper {sim.stepper.name}, first dt = "
+          f"{sim.dt:.3g} s, {steps} to t = {run.t_end:.4g} s")
 
     t0 = time.perf_counter()
     result = sim.run()

@@ -1,7 +1,7 @@
 """A parameter variation: the paper's powder box driven at three wall speeds.
 
 What it shows
-    The built-in ``paper-box`` scene run with wall speed amplitude
+    The built-in ``paper-box`` scene (on 5 x 40 x 9 cells) run with wall speed amplitude
     v0 = 0.065, 0.13 (the paper's value) and 0.26 m/s. The wall y = 0 moves at
     +v0 and the wall y = L at -v0, through the overrides
     ``walls.y_lo.speed = v0`` and ``walls.y_hi.speed = -v0``. The
@@ -17,12 +17,11 @@ How to run
     python examples/wall_speed_variation.py --full   # t_end = T = 1.76 s per speed
 
 How long it takes
-    On the built-in grid (5 x 40 x 9) the capped viscous limit sets the step,
-    dt = 5.07e-6 s, whatever v0 is. A step took 1.4 ms on the development
-    machine (one free core), measured over 3944 steps for each v0. From that,
-    the default mode (3 x 4.3e4 steps) takes an estimated 3-3.5 minutes, and
-    ``--full`` (3 x 3.5e5 steps) an estimated 25 minutes. These are estimates,
-    not measured full runs.
+    The script runs the scene's uncapped powder and adaptive semi-implicit
+    stepper on 5 x 40 x 9 cells (``GRID``; the scene's own default is the
+    2 mm grid, which would take minutes per speed). Measured on the development
+    machine with another 2-thread job running: the default mode 9.7 s in all
+    (about 3 s per speed), ``--full`` 26 s, after the numba kernels are cached.
 """
 
 from __future__ import annotations
@@ -38,6 +37,7 @@ from pde_powder.scene import override_strings as as_overrides  # noqa: F401 (pub
 from pde_powder.simulation import Simulation
 
 SCENE = "paper-box"
+GRID = (5, 40, 9)  #: cells: coarser than the scene's 2 mm default, so three runs take seconds
 T = 1.76  #: wall period (s)
 SPEEDS = (0.065, 0.13, 0.26)  #: wall speed amplitudes v0 (m/s)
 TRACKERS = ["mass_drift", "max_speed", "kinetic_energy", "wall_force", "instability_guard"]
@@ -53,6 +53,7 @@ def setup(overrides: dict[str, object] | None = None, output=None, *,
     applied after these, so they win.
     """
     base = {
+        "grid.cells": list(GRID),
         "run.t_end": T / 8,
         "walls.y_lo.speed": float(v0),
         "walls.y_hi.speed": -float(v0),

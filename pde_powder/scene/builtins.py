@@ -42,18 +42,19 @@ _SCENES: dict[str, dict] = {
         "name": "paper-box",
         "description": (
             "Dense powder in the oscillating shear box of spec section 4: W x L x H = "
-            "2.79 x 22.36 x 5.08 cm on 5 x 40 x 9 cells (about 5.6 mm). The walls y = 0 and "
+            "2.79 x 22.36 x 5.08 cm on 14 x 112 x 26 cells (2 mm; the paper's 1 mm grid is "
+            "28 x 224 x 51). The walls y = 0 and "
             "y = L slide along x in antiphase (+v0 / -v0) with a square wave, v0 = 13 cm/s, "
             "T = 1.76 s; x = 0, x = W and the floor z = 0 are no-slip, the top z = H is a flat, "
             "shear-free free surface. Starts at rest from the hydrostatic eps profile and runs "
             "two periods with the paper's uncapped viscosity, stepped by the semi-implicit "
             "stepper (implicit viscous stress and implicit, linearised pressure, adaptive step: "
-            "the explicit viscous step limit is about 2e-8 s and the acoustic one about 4e-4 s "
-            "on this grid; its steps reach 1e-2 s)."
+            "the explicit viscous step limit is about 2e-9 s and the acoustic one about "
+            "2e-4 s on this grid; its steps reach 0.1 s)."
         ),
         "gravity": [0.0, 0.0, -9.81],
         "box": {"size": [W, L, H]},
-        "grid": {"cells": [5, 40, 9]},
+        "grid": {"cells": [14, 112, 26]},
         "material": {"kind": "powder"},
         "walls": _device_walls(),
         "initial": {"kind": "hydrostatic"},

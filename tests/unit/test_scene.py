@@ -75,7 +75,7 @@ def test_round_trip_file(tmp_path, name):
 def test_to_dict_is_plain():
     d = scene_to_dict(builtin_scene("paper-box"))
     assert d["box"]["size"] == [0.0279, 0.2236, 0.0508]
-    assert d["grid"]["cells"] == [5, 40, 9]
+    assert d["grid"]["cells"] == [14, 112, 26]
     # None fields are left out; paper-box sets its tracker interval to its storage interval
     assert "dt" not in d["run"] and d["diagnostics"]["every"] == d["run"]["save_every"]
     assert "every" not in scene_to_dict(builtin_scene("glycerin-box"))["diagnostics"]
@@ -86,7 +86,9 @@ def test_to_dict_is_plain():
 def test_paper_box_contents():
     s = builtin_scene("paper-box")
     assert s.box.size == (0.0279, 0.2236, 0.0508)
-    assert s.grid.cells == (5, 40, 9)
+    # issue 4: the finest grid that runs in minutes, 2 mm cells (the issue's 14 x 112 x 26)
+    assert s.grid.cells == (14, 112, 26)
+    assert all(1.9e-3 < size / n < 2.1e-3 for size, n in zip(s.box.size, s.grid.cells))
     # the paper's uncapped viscosity, stepped semi-implicitly (spec section 2, issue 4)
     assert isinstance(s.material, PowderMaterial) and s.material.mu_cap is None
     assert s.run.stepper == "semi-implicit" and s.run.adaptive and s.run.pressure == "implicit"
@@ -301,10 +303,10 @@ def test_missing_required():
 
 
 def test_override_cells_and_t_end():
-    s = load_scene("paper-box", ["grid.cells=[14,112,26]", "run.t_end=0.5", "run.save_every=0.05"])
-    assert s.grid.cells == (14, 112, 26)
+    s = load_scene("paper-box", ["grid.cells=[7,56,13]", "run.t_end=0.5", "run.save_every=0.05"])
+    assert s.grid.cells == (7, 56, 13)
     assert s.run.t_end == 0.5
-    assert builtin_scene("paper-box").grid.cells == (5, 40, 9)  # built-in untouched
+    assert builtin_scene("paper-box").grid.cells == (14, 112, 26)  # built-in untouched
 
 
 def test_override_mu_cap_and_strings():
