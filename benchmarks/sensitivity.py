@@ -1,8 +1,9 @@
 """Sensitivity of the paper box's observables to ``gdot_min``, the viscosity cap and the grid.
 
-The scene is ``paper-box`` (its default: uncapped powder, hydrostatic start, adaptive
-``semi-implicit`` stepper, 5 x 40 x 9 cells). One parameter is varied at a time around that
-default (``VARIATIONS``):
+The scene is ``paper-box`` (its defaults: uncapped powder, hydrostatic start, adaptive
+``semi-implicit`` stepper) on 5 x 40 x 9 cells (``GRID_DEFAULT``; the scene's own default is
+now the 2 mm grid, too slow for seven runs here). One parameter is varied at a time around
+that default (``VARIATIONS``):
 
 * ``material.gdot_min``: default / 10, default (``DEFAULT_GDOT_MIN`` = 1e-3 v0 / H =
   2.56e-3 1/s, the spec's suggestion), default * 10;
