@@ -55,6 +55,64 @@ def face_weights(faces, s, out=None):
     return out
 
 
+@numba.njit(cache=True, parallel=True)
+def diagonal_from_weights(eps, wx, wy, wz, wall_factor, periodic, out):
+    """The compact operator's diagonal (3, nx, ny, nz) from :func:`face_weights`:
+    ``eps + sum of the weights of a cell's faces``, where a boundary face counts
+    ``wall_factor[side, c]`` times (2: ghost = minus the interior value, 0: mirrored ghost)
+    and a periodic axis counts its face 0 at both ends (nothing on a one-cell axis).
+
+    Args:
+        eps: (nx, ny, nz)
+        wall_factor: (6, 3) factors of the non-periodic sides (x-, x+, y-, y+, z-, z+)
+        periodic: (3,) booleans
+    """
+    nx, ny, nz = eps.shape
+    for i in numba.prange(nx):
+        for j in range(ny):
+            for k in range(nz):
+                for c in range(3):
+                    d = eps[i, j, k]
+                    # x faces i (low) and i + 1 (high)
+                    if i > 0:
+                        d += wx[c, i, j, k]
+                    elif periodic[0]:
+                        d += wx[c, 0, j, k] if nx > 1 else 0.0
+                    else:
+                        d += wall_factor[0, c] * wx[c, 0, j, k]
+                    if i < nx - 1:
+                        d += wx[c, i + 1, j, k]
+                    elif periodic[0]:
+                        d += wx[c, 0, j, k] if nx > 1 else 0.0
+                    else:
+                        d += wall_factor[1, c] * wx[c, nx, j, k]
+                    if j > 0:
+                        d += wy[c, i, j, k]
+                    elif periodic[1]:
+                        d += wy[c, i, 0, k] if ny > 1 else 0.0
+                    else:
+                        d += wall_factor[2, c] * wy[c, i, 0, k]
+                    if j < ny - 1:
+                        d += wy[c, i, j + 1, k]
+                    elif periodic[1]:
+                        d += wy[c, i, 0, k] if ny > 1 else 0.0
+                    else:
+                        d += wall_factor[3, c] * wy[c, i, ny, k]
+                    if k > 0:
+                        d += wz[c, i, j, k]
+                    elif periodic[2]:
+                        d += wz[c, i, j, 0] if nz > 1 else 0.0
+                    else:
+                        d += wall_factor[4, c] * wz[c, i, j, 0]
+                    if k < nz - 1:
+                        d += wz[c, i, j, k + 1]
+                    elif periodic[2]:
+                        d += wz[c, i, j, 0] if nz > 1 else 0.0
+                    else:
+                        d += wall_factor[5, c] * wz[c, i, j, nz]
+                    out[c, i, j, k] = d
+
+
 def face_weights_numpy(faces, s):
     """Numpy twin of :func:`face_weights`."""
     out = []

@@ -32,7 +32,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import LinearOperator
 
 from ..physics.fv_kernel import BC_FREE_SURFACE, BC_PERIODIC
-from .gauss_seidel import block_sgs, face_weights
+from .gauss_seidel import block_sgs, diagonal_from_weights, face_weights
 
 
 def _face_weight(faces, a: int, c: int) -> np.ndarray:
@@ -149,6 +149,32 @@ def compact_diagonal(eps: np.ndarray, dx, faces, scale: float, bc_kind) -> np.nd
     return diag
 
 
+def wall_factors(bc_kind) -> np.ndarray:
+    """(6, 3): how often a boundary face's weight enters the diagonal of component c on each
+    side (module docstring): 0 for a mirrored ghost (tangential components at a free
+    surface), else 2; periodic sides are handled apart."""
+    out = np.full((6, 3), 2.0)
+    for side in range(6):
+        if bc_kind[side] == BC_FREE_SURFACE:
+            for c in range(3):
+                if c != side // 2:
+                    out[side, c] = 0.0
+    return out
+
+
+_EXTRA_CACHE: dict = {}
+
+
+def _extra_diagonal(extra, shape) -> np.ndarray:
+    """The grad-div blocks' diagonal (3, nx, ny, nz); the blocks stay the same for all the
+    Picard iterates of a step, so the last one is kept."""
+    key = tuple(id(m) for m in extra)
+    if _EXTRA_CACHE.get("key") != key:
+        _EXTRA_CACHE.update(key=key, blocks=extra,  # holding the blocks keeps their ids valid
+                            diag=np.stack([m.diagonal().reshape(shape) for m in extra]))
+    return _EXTRA_CACHE["diag"]
+
+
 class JacobiPreconditioner(Preconditioner):
     """Inverse of the compact operator's diagonal (cheap; iterations grow with the grid)."""
 
@@ -233,15 +259,18 @@ class SGSPreconditioner(Preconditioner):
     blocks = 2  # 6 equal tasks: even on 2 or 3 threads; more slabs weaken the sweep
 
     def update(self, eps, faces, scale, extra=None) -> None:
-        diag = compact_diagonal(eps, self.dx, faces, scale, self.bc_kind)
-        if extra is not None:
-            diag += np.stack([m.diagonal().reshape(eps.shape) for m in extra])
-        self.inv_diag = 1.0 / diag
-        self.weights = face_weights(faces, scale / self.dx ** 2)
-        self.periodic = np.array([self.bc_kind[2 * a] == BC_PERIODIC for a in range(3)])
         if not hasattr(self, "_x"):
             self._x = np.empty((3,) + self.shape)
             self._snap = np.empty((3,) + self.shape)
+            self._diag = np.empty((3,) + self.shape)
+            self.weights = None
+            self.periodic = np.array([self.bc_kind[2 * a] == BC_PERIODIC for a in range(3)])
+            self.wall_factor = wall_factors(self.bc_kind)
+        self.weights = face_weights(faces, scale / self.dx ** 2, out=self.weights)
+        diagonal_from_weights(eps, *self.weights, self.wall_factor, self.periodic, self._diag)
+        if extra is not None:
+            self._diag += _extra_diagonal(extra, eps.shape)
+        self.inv_diag = 1.0 / self._diag
         self.setups += 1
 
     def apply(self, r):

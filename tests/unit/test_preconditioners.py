@@ -9,9 +9,11 @@ import scipy.sparse as sp
 from pde_powder.physics import fv_kernel as K
 from pde_powder.physics import viscous_ops as V
 from pde_powder.physics.pressure_ops import PressureOperators
-from pde_powder.stepping.gauss_seidel import block_sgs_numpy, face_weights, face_weights_numpy
+from pde_powder.stepping.gauss_seidel import (block_sgs_numpy, diagonal_from_weights, face_weights,
+                                               face_weights_numpy)
 from pde_powder.stepping.preconditioners import (AMGPreconditioner, JacobiPreconditioner,
-                                                 SGSPreconditioner, compact_matrices)
+                                                 SGSPreconditioner, compact_diagonal,
+                                                 compact_matrices, wall_factors)
 
 from .test_kernel import BC_CASES, _boundaries, _material, _random_state
 
@@ -125,3 +127,19 @@ def test_face_weights_kernel_equals_its_twin():
     s = np.array([2.0, 0.5, 3.0])
     for got, ref in zip(face_weights(faces, s), face_weights_numpy(faces, s)):
         np.testing.assert_allclose(got, ref, rtol=1e-14)
+
+
+@pytest.mark.parametrize("bcs", BC_CASES)
+@pytest.mark.parametrize("shape", [(5, 7, 6), (1, 9, 1)])
+def test_diagonal_from_weights_equals_compact_diagonal(bcs, shape):
+    rng = np.random.default_rng(43)
+    state = _random_state(rng, shape)
+    bc_kind, bc_par = _boundaries(bcs)
+    faces = V.face_arrays(shape)
+    V.face_viscosities(state, 0.3, DX, _material(K.KIND_POWDER), bc_kind, bc_par, *faces)
+    w = face_weights(faces, 1e-4 / DX ** 2)
+    got = np.empty((3,) + shape)
+    periodic = np.array([bc_kind[2 * a] == K.BC_PERIODIC for a in range(3)])
+    diagonal_from_weights(state[0], *w, wall_factors(bc_kind), periodic, got)
+    np.testing.assert_allclose(got, compact_diagonal(state[0], DX, faces, 1e-4, bc_kind),
+                               rtol=1e-13)
