@@ -20,12 +20,18 @@ from .test_kernel import BC_CASES, _boundaries, _material, _random_state
 DX = np.array([0.004, 0.003, 0.005])
 
 
-def _compact(shape=(9, 14, 11)):
-    rng = np.random.default_rng(21)
+def _powder_faces(shape, bcs, seed):
+    """A random powder state, its boundary codes and its face viscosities (Pa s)."""
+    rng = np.random.default_rng(seed)
     state = _random_state(rng, shape)
-    bc_kind, bc_par = _boundaries(BC_CASES[0])
+    bc_kind, bc_par = _boundaries(bcs)
     faces = V.face_arrays(shape)
     V.face_viscosities(state, 0.3, DX, _material(K.KIND_POWDER), bc_kind, bc_par, *faces)
+    return rng, state, bc_kind, faces
+
+
+def _compact(shape=(9, 14, 11)):
+    _, state, bc_kind, faces = _powder_faces(shape, BC_CASES[0], 21)
     return state, faces, bc_kind, compact_matrices(state[0], DX, faces, 1e-4, bc_kind)
 
 
@@ -76,11 +82,7 @@ def test_block_sgs_kernel_equals_its_twin(bcs, blocks, shape):
     """The numba sweep (stencil from the face viscosities) equals the same block
     Gauss-Seidel run by pyamg on the assembled compact matrices, on every boundary case,
     with periodic axes of one cell, slabs of one cell and with the grad-div diagonal."""
-    rng = np.random.default_rng(31)
-    state = _random_state(rng, shape)
-    bc_kind, bc_par = _boundaries(bcs)
-    faces = V.face_arrays(shape)
-    V.face_viscosities(state, 0.3, DX, _material(K.KIND_POWDER), bc_kind, bc_par, *faces)
+    rng, state, bc_kind, faces = _powder_faces(shape, bcs, 31)
     extra_diag = rng.uniform(0.0, 2.0, (3,) + shape)
     pre = SGSPreconditioner(shape, DX, bc_kind)
     pre.blocks = blocks
@@ -132,11 +134,7 @@ def test_face_weights_kernel_equals_its_twin():
 @pytest.mark.parametrize("bcs", BC_CASES)
 @pytest.mark.parametrize("shape", [(5, 7, 6), (1, 9, 1)])
 def test_diagonal_from_weights_equals_compact_diagonal(bcs, shape):
-    rng = np.random.default_rng(43)
-    state = _random_state(rng, shape)
-    bc_kind, bc_par = _boundaries(bcs)
-    faces = V.face_arrays(shape)
-    V.face_viscosities(state, 0.3, DX, _material(K.KIND_POWDER), bc_kind, bc_par, *faces)
+    _, state, bc_kind, faces = _powder_faces(shape, bcs, 43)
     w = face_weights(faces, 1e-4 / DX ** 2)
     got = np.empty((3,) + shape)
     periodic = np.array([bc_kind[2 * a] == K.BC_PERIODIC for a in range(3)])
