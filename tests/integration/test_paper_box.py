@@ -34,13 +34,31 @@ def test_eps_stays_in_range_and_mass_is_conserved(paper_run):
         assert abs(d[0].sum() - m0) < 1e-12 * m0
 
 
-def test_half_turn_symmetry(paper_run):
-    _, _, data = _states(paper_run)
+def _half_turn_asymmetry(data) -> float:
+    """Largest |v - R v| over the states, R the half turn about the box's vertical axis
+    (x -> W - x, y -> L - y, v_x and v_y change sign), which maps the device onto itself."""
+    worst = 0.0
     for d in data:
         v = d[1:]
         w = v[:, ::-1, ::-1, :].copy()
         w[:2] *= -1
-        assert np.abs(v - w).max() < 1e-12
+        worst = max(worst, float(np.abs(v - w).max()))
+    return worst
+
+
+def test_half_turn_symmetry(paper_run, tmp_path):
+    # the discretisation keeps the symmetry to round-off: with the Jacobi preconditioner,
+    # which is symmetric itself, GMRES's iterates keep it too
+    out = tmp_path / "jacobi.h5"
+    assert main(["run", "paper-box", "--set", "grid.cells=[3,16,5]", "--set", f"run.t_end={T / 2!r}",
+                 "--set", f"run.save_every={T / 8!r}", "--set", 'run.preconditioner="jacobi"',
+                 "--out", str(out), "--quiet"]) == 0
+    assert _half_turn_asymmetry(_states(out)[2]) < 1e-12
+    # the default SGS sweeps in one order, so each linear solve keeps the symmetry only to
+    # its tolerance (1e-4 of the solution)
+    _, _, data = _states(paper_run)
+    vmax = max(float(np.abs(d[1:]).max()) for d in data)
+    assert _half_turn_asymmetry(data) < 1e-4 * vmax
 
 
 def test_material_next_to_the_moving_walls_moves_with_them(paper_run):
