@@ -85,12 +85,12 @@ class Simulation:
             twin, for tests only)
         resume: continue the run stored in ``output`` from its last state (at time
             ``t_start``) to ``run.t_end``, appending to the file; the file must hold full
-            states of eps and v, written by the same scene (only ``run.t_end`` and
-            ``diagnostics.progress`` may differ)
+            states of eps and v, written by the same scene (only ``run.t_end``,
+            ``diagnostics.progress`` and the ``description`` may differ)
     """
 
-    #: scene keys a resumed run may change
-    RESUME_MAY_CHANGE = ("run.t_end", "diagnostics.progress")
+    #: scene keys a resumed run may change (none of them changes what is computed)
+    RESUME_MAY_CHANGE = ("run.t_end", "diagnostics.progress", "description")
 
     def __init__(self, scene: Scene, output: str | Path | None = None, *,
                  progress: bool | None = None, rate: str = "numba", resume: bool = False):

@@ -67,6 +67,8 @@ def test_resume_refuses_what_it_cannot_continue(tmp_path):
         Simulation(load_scene("paper-box", ["grid.cells=[3,16,6]", "run.save_every=0.01",
                                             "run.t_end=0.04", "run.cfl=0.3"]),
                    out, progress=False, resume=True)
+    # the description is documentation: a changed one does not stop a resume
+    Simulation(_scene(0.04).replace(description="edited"), out, progress=False, resume=True)
     with pytest.raises(SceneError, match="needs an output file"):
         Simulation(_scene(0.04), None, progress=False, resume=True)
     planes = tmp_path / "p.h5"
