@@ -108,6 +108,14 @@ class Preconditioner:
         self.bc_kind = np.asarray(bc_kind)
         self.n_cells = int(np.prod(shape))
         self.setups = 0
+        self._extra = (None, None)  # (grad-div blocks, their diagonal)
+
+    def extra_diagonal(self, extra) -> np.ndarray:
+        """The diagonal (3, nx, ny, nz) of the grad-div blocks ``extra``; they stay the same
+        for all the Picard iterates of a step, so the last one is kept."""
+        if self._extra[0] is not extra:
+            self._extra = (extra, np.stack([m.diagonal().reshape(self.shape) for m in extra]))
+        return self._extra[1]
 
     def update(self, eps, faces, scale, extra=None) -> None:  # pragma: no cover - interface
         """Rebuild for the face viscosities ``faces`` (Pa s) and ``scale = dt/rho_s``;
@@ -162,19 +170,6 @@ def wall_factors(bc_kind) -> np.ndarray:
     return out
 
 
-_EXTRA_CACHE: dict = {}
-
-
-def _extra_diagonal(extra, shape) -> np.ndarray:
-    """The grad-div blocks' diagonal (3, nx, ny, nz); the blocks stay the same for all the
-    Picard iterates of a step, so the last one is kept."""
-    key = tuple(id(m) for m in extra)
-    if _EXTRA_CACHE.get("key") != key:
-        _EXTRA_CACHE.update(key=key, blocks=extra,  # holding the blocks keeps their ids valid
-                            diag=np.stack([m.diagonal().reshape(shape) for m in extra]))
-    return _EXTRA_CACHE["diag"]
-
-
 class JacobiPreconditioner(Preconditioner):
     """Inverse of the compact operator's diagonal (cheap; iterations grow with the grid)."""
 
@@ -183,7 +178,7 @@ class JacobiPreconditioner(Preconditioner):
     def update(self, eps, faces, scale, extra=None) -> None:
         diag = compact_diagonal(eps, self.dx, faces, scale, self.bc_kind)
         if extra is not None:
-            diag += np.stack([m.diagonal().reshape(eps.shape) for m in extra])
+            diag += self.extra_diagonal(extra)
         self.inv_diag = 1.0 / diag.ravel()
         self.setups += 1
 
@@ -258,18 +253,18 @@ class SGSPreconditioner(Preconditioner):
     name = "sgs"
     blocks = 2  # 6 equal tasks: even on 2 or 3 threads; more slabs weaken the sweep
 
+    def __init__(self, shape, dx, bc_kind):
+        super().__init__(shape, dx, bc_kind)
+        self._x, self._snap, self._diag = (np.empty((3,) + self.shape) for _ in range(3))
+        self.weights = None  # face_weights, filled in place by every update
+        self.periodic = np.array([self.bc_kind[2 * a] == BC_PERIODIC for a in range(3)])
+        self.wall_factor = wall_factors(self.bc_kind)
+
     def update(self, eps, faces, scale, extra=None) -> None:
-        if not hasattr(self, "_x"):
-            self._x = np.empty((3,) + self.shape)
-            self._snap = np.empty((3,) + self.shape)
-            self._diag = np.empty((3,) + self.shape)
-            self.weights = None
-            self.periodic = np.array([self.bc_kind[2 * a] == BC_PERIODIC for a in range(3)])
-            self.wall_factor = wall_factors(self.bc_kind)
         self.weights = face_weights(faces, scale / self.dx ** 2, out=self.weights)
         diagonal_from_weights(eps, *self.weights, self.wall_factor, self.periodic, self._diag)
         if extra is not None:
-            self._diag += _extra_diagonal(extra, eps.shape)
+            self._diag += self.extra_diagonal(extra)
         self.inv_diag = 1.0 / self._diag
         self.setups += 1
 
