@@ -9,8 +9,9 @@ modified Gram-Schmidt as one numpy call per basis vector, each allocating a temp
 which on the paper's 1 mm grid (0.96 M unknowns) took 42 % of the run. Here classical
 Gram-Schmidt projects against the whole basis in two fused passes (all the dot products
 in one sweep, the subtraction and the new norm in the next), with a second pass only under
-severe cancellation (see :data:`REORTHOGONALISE`), and the sweeps run on numba's threads. Each kernel has a numpy twin (``*_numpy``) used in the
-tests, and :func:`gmres` is tested against scipy's solver.
+severe cancellation (see :data:`REORTHOGONALISE`), and the sweeps run on numba's threads.
+Each kernel has a numpy twin (``*_numpy``) used in the tests, and :func:`gmres` is tested
+against scipy's solver; ``python -m benchmarks linear_solver`` times them side by side.
 """
 
 from __future__ import annotations
@@ -161,7 +162,7 @@ def _orthogonalise(basis, m, w, h_col, dots, sub, nrm2):
 
 
 def gmres(matvec, psolve, b, x0, *, rtol=1e-5, restart=20, maxiter=None, callback=None,
-          backend="numba"):
+          backend="numba", work=None):
     """Solve ``A x = b`` by left-preconditioned restarted GMRES, as
     :func:`scipy.sparse.linalg.gmres` does (same stopping rule, ``atol = 0``).
 
@@ -174,6 +175,8 @@ def gmres(matvec, psolve, b, x0, *, rtol=1e-5, restart=20, maxiter=None, callbac
         callback: called with the preconditioned residual estimate / |b| after every
             inner iteration (scipy's ``callback_type="pr_norm"``)
         backend: ``"numba"`` (threaded kernels) or ``"numpy"`` (the twins)
+        work: optional (restart + 1, n) array for the Krylov basis, reused by a caller that
+            solves many systems of one size (on the 1 mm grid the basis is 84 MB)
 
     Returns:
         (x, info): ``info`` 0 on convergence, else the number of cycles run
@@ -193,7 +196,8 @@ def gmres(matvec, psolve, b, x0, *, rtol=1e-5, restart=20, maxiter=None, callbac
     ptol = float(np.linalg.norm(psolve(b))) * min(ptol_max_factor, atol / bnrm2)
     presid = 0.0
     lartg = get_lapack_funcs("lartg", dtype=x.dtype)
-    basis = np.empty((restart + 1, n))
+    basis = work if work is not None and work.shape == (restart + 1, n) else np.empty(
+        (restart + 1, n))
     h = np.zeros((restart, restart + 1))
     givens = np.zeros((restart, 2))
     rnorm = np.inf

@@ -19,11 +19,11 @@ One step from t to t + dt (first order in time):
 
 The linear systems ``eps x - (dt/rho_s) f_visc(x) [- grad-div] = b`` are solved
 matrix-free by restarted GMRES (the discrete operator with averaged cross derivatives is
-not symmetric) with a Jacobi or AMG preconditioner (:mod:`.preconditioners`); the operator
+not symmetric) with an SGS, Jacobi or AMG preconditioner (:mod:`.preconditioners`); the operator
 is one numba pass of :mod:`pde_powder.physics.viscous_ops` plus the fused grad-div kernel.
 The GMRES is :func:`.krylov.gmres`: scipy's algorithm and stopping rule with threaded,
-fused Gram-Schmidt, 14 % faster than scipy's on the 1 mm grid for the same iterations
-(``krylov="scipy"`` selects scipy's).
+fused Gram-Schmidt, faster than scipy's on the 1 mm grid for the same iterations
+(``python -m benchmarks linear_solver``; ``krylov="scipy"`` selects scipy's).
 
 Step-size control: with ``adaptive`` the controller of :meth:`SemiImplicitSolver.
 step_size_control` (error estimate, target Courant number, Picard effort; a failed solve is
@@ -181,6 +181,7 @@ class SemiImplicitSolver(SolverBase):
         reuse_steps = self.reuse_steps
         restart = self.gmres_restart
         own_krylov = self.krylov == "numba"
+        krylov_basis = np.empty((min(restart, n) + 1, n)) if own_krylov else None
         age = [0]  # sub-steps since the last preconditioner setup
         stats["retries"] = 0
         stats["precond_setups"] = 0
@@ -269,7 +270,7 @@ class SemiImplicitSolver(SolverBase):
                 if own_krylov:
                     sol, info = krylov.gmres(matvec, precond.apply, b.ravel(), x.ravel(),
                                              rtol=rtol, restart=restart, maxiter=200,
-                                             callback=callback)
+                                             callback=callback, work=krylov_basis)
                 else:
                     A = LinearOperator((n, n), matvec=matvec, dtype=float)
                     sol, info = gmres(A, b.ravel(), x0=x.ravel(), rtol=rtol, atol=0.0,

@@ -99,3 +99,13 @@ def test_severe_cancellation_is_projected_twice(backend):
     assert h1 < krylov.REORTHOGONALISE * h0
     assert np.abs(basis @ w).max() < 1e-14 * h1 * 1e3  # orthogonal to the basis
     assert h1 == pytest.approx(1e-9, rel=1e-3)
+
+
+def test_reused_basis_gives_the_same_solution():
+    A, d, b = _system(500)
+    x0 = np.zeros_like(b)
+    work = np.full((11, 500), np.nan)  # garbage in the buffer must not matter
+    x1, _ = krylov.gmres(A.dot, lambda r: r * d, b, x0, rtol=1e-10, restart=10)
+    for _ in range(2):
+        x2, _ = krylov.gmres(A.dot, lambda r: r * d, b, x0, rtol=1e-10, restart=10, work=work)
+        np.testing.assert_array_equal(x1, x2)
