@@ -16,11 +16,17 @@ x-faces, ``vy`` (2, nx, ny+1, nz), ``vz`` (2, nx, ny, nz+1).
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 
 from .fv_kernel import (
     BC_PERIODIC,
+    KIND_POWDER,
+    MAT_KIND,
+    MAT_MU_CAP,
+    MAT_SIN_PHI,
     _cell_pressure,
     _face_gradient,
     _face_layout,
@@ -51,15 +57,75 @@ def _face_viscosities(a, flat, shape, inv_dx, mat, visc):
                 visc[1, i, j, k] = kap
 
 
+@numba.njit(inline="always", cache=True)
+def _sym_index(p, q):
+    """Slot of the symmetric pair (p, q) in the order xx, yy, zz, xy, yz, xz."""
+    if p == q:
+        return p
+    if p + q == 1:
+        return 3
+    if p + q == 3:
+        return 4
+    return 5
+
+
 @numba.njit(cache=True, parallel=True)
-def _viscous_flux(a, flat, shape, inv_dx, visc, flux):
+def _face_tangents(a, flat, shape, inv_dx, mat, visc, tens):
+    """Face viscosities (as :func:`_face_viscosities`) and the unit flow direction
+    ``N = M(g) / q`` (1, six slots xx, yy, zz, xy, yz, xz) of the frictional law on the
+    faces normal to axis ``a``, where ``M(g) = -sin^2(phi) (g + g^T) - (1 - 2/3 sin^2(phi))
+    (div v) I`` and the viscous stress is ``kap M(g)``. ``N`` is 0 where the law is not
+    rate-dependent in that way (Newtonian, capped, P = 0 or q = 0): there the tangent is
+    the frozen-viscosity operator."""
+    st0, st1, sa, o0, o1, o2 = _face_layout(a, shape)
+    strides = (st0, st1, 1)
+    nf0, nf1, nf2 = visc.shape[1], visc.shape[2], visc.shape[3]
+    powder = mat[MAT_KIND] == KIND_POWDER
+    s2 = mat[MAT_SIN_PHI] * mat[MAT_SIN_PHI]
+    mu_cap = mat[MAT_MU_CAP]
+    for i in numba.prange(nf0):
+        grad = np.empty((3, 3))
+        for j in range(nf1):
+            for k in range(nf2):
+                L = (i + o0) * st0 + (j + o1) * st1 + (k + o2)
+                R = L + sa
+                _face_gradient(flat, 1, L, R, a, strides, inv_dx, grad)
+                divv = grad[0, 0] + grad[1, 1] + grad[2, 2]
+                p_l = _cell_pressure(flat[0, L], mat)
+                p_r = _cell_pressure(flat[0, R], mat)
+                p_f = 0.5 * (p_l + p_r)
+                mu, kap = _face_viscosity(grad, divv, p_f, mat)
+                visc[0, i, j, k] = mu
+                visc[1, i, j, k] = kap
+                live = powder and p_f > 0.0 and kap > 0.0 and math.isfinite(kap)
+                if live and mu_cap > 0.0 and mu >= mu_cap:
+                    live = False
+                if live:
+                    q = p_f / kap  # 1/s
+                    diag = -(1.0 - 2.0 / 3.0 * s2) * divv
+                    for c in range(3):
+                        tens[c, i, j, k] = (-2.0 * s2 * grad[c, c] + diag) / q
+                    tens[3, i, j, k] = -s2 * (grad[0, 1] + grad[1, 0]) / q
+                    tens[4, i, j, k] = -s2 * (grad[1, 2] + grad[2, 1]) / q
+                    tens[5, i, j, k] = -s2 * (grad[0, 2] + grad[2, 0]) / q
+                else:
+                    for c in range(6):
+                        tens[c, i, j, k] = 0.0
+
+
+@numba.njit(cache=True, parallel=True)
+def _viscous_flux(a, flat, shape, inv_dx, visc, flux, tens):
     """Viscous momentum flux (Pa) through the faces normal to axis ``a`` with the frozen
     face viscosities ``visc``, into ``flux`` (3, nf0, nf1, nf2): the viscous part of the
     fused kernel's face flux, written for speed. Of the nine face-gradient entries the flux
     needs only the three normal derivatives and four tangential ones (d v_a / d x_b and
     d v_b / d x_b for the two tangential axes b), each computed as scalars with the same
     operations and summation order as :func:`~pde_powder.physics.fv_kernel._face_gradient`,
-    so the inner loop over the contiguous axis has no temporary array."""
+    so the inner loop over the contiguous axis has no temporary array.
+
+    With the flow directions ``tens`` of :func:`_face_tangents` (not None) it is the
+    linearised (Newton) flux ``kap [M(g) + N (N : g)]``, which needs all nine entries;
+    ``tens=None`` compiles that branch away."""
     st0, st1, sa, o0, o1, o2 = _face_layout(a, shape)
     if a == 0:
         b1, b2, s1, s2 = 1, 2, st1, 1
@@ -70,6 +136,7 @@ def _viscous_flux(a, flat, shape, inv_dx, visc, flux):
     ia, i1, i2 = inv_dx[a], inv_dx[b1], inv_dx[b2]
     nf0, nf1, nf2 = visc.shape[1], visc.shape[2], visc.shape[3]
     ra, r1, r2 = 1 + a, 1 + b1, 1 + b2
+    n_a1_slot, n_a2_slot, n_12_slot = _sym_index(a, b1), _sym_index(a, b2), _sym_index(b1, b2)
     for i in numba.prange(nf0):
         for j in range(nf1):
             base = (i + o0) * st0 + (j + o1) * st1 + o2
@@ -97,9 +164,28 @@ def _viscous_flux(a, flat, shape, inv_dx, visc, flux):
                     divv = t1_1 + t2_2 + dn_a
                 mu = visc[0, i, j, k]
                 lam = visc[1, i, j, k] - 2.0 / 3.0 * mu
-                flux[a, i, j, k] = -mu * (dn_a + dn_a) - lam * divv
-                flux[b1, i, j, k] = -mu * (ta_1 + dn_1)
-                flux[b2, i, j, k] = -mu * (ta_2 + dn_2)
+                f_a = -mu * (dn_a + dn_a) - lam * divv
+                f_1 = -mu * (ta_1 + dn_1)
+                f_2 = -mu * (ta_2 + dn_2)
+                if tens is not None:
+                    # d v_b1 / d x_b2 and d v_b2 / d x_b1, then N : g
+                    t1_2 = 0.25 * i2 * (flat[r1, L + s2] - flat[r1, L - s2]
+                                        + flat[r1, R + s2] - flat[r1, R - s2])
+                    t2_1 = 0.25 * i1 * (flat[r2, L + s1] - flat[r2, L - s1]
+                                        + flat[r2, R + s1] - flat[r2, R - s1])
+                    n_a1 = tens[n_a1_slot, i, j, k]
+                    n_a2 = tens[n_a2_slot, i, j, k]
+                    n_aa = tens[a, i, j, k]
+                    ng = (n_aa * dn_a + tens[b1, i, j, k] * t1_1 + tens[b2, i, j, k] * t2_2
+                          + n_a1 * (ta_1 + dn_1) + n_a2 * (ta_2 + dn_2)
+                          + tens[n_12_slot, i, j, k] * (t1_2 + t2_1))
+                    kn = visc[1, i, j, k] * ng
+                    f_a += kn * n_aa
+                    f_1 += kn * n_a1
+                    f_2 += kn * n_a2
+                flux[a, i, j, k] = f_a
+                flux[b1, i, j, k] = f_1
+                flux[b2, i, j, k] = f_2
 
 
 @numba.njit(cache=True)
@@ -126,9 +212,10 @@ def face_viscosities(state, t, dx, mat, bc_kind, bc_par, vx, vy, vz):
 
 @numba.njit(cache=True, parallel=True)
 def _force_into(v, t, dx, bc_kind, bc_par, vx, vy, vz, pad, fx, fy, fz, eps, scale, implicit,
-                out):
-    """Shared body of :func:`viscous_force_into` (``implicit`` False: out = f) and
-    :func:`implicit_operator_into` (True: out = eps v - scale f, in the same last pass)."""
+                out, tx=None, ty=None, tz=None):
+    """Shared body of :func:`viscous_force_into` (``implicit`` False: out = f),
+    :func:`implicit_operator_into` (True: out = eps v - scale f, in the same last pass) and
+    :func:`tangent_operator_into` (flow directions ``tx, ty, tz`` given: the Newton flux)."""
     n0, n1, n2 = v.shape[1], v.shape[2], v.shape[3]
     for c in range(3):
         for i in numba.prange(n0):
@@ -139,9 +226,9 @@ def _force_into(v, t, dx, bc_kind, bc_par, vx, vy, vz, pad, fx, fy, fz, eps, sca
     flat = pad.reshape((4, -1))
     inv_dx = 1.0 / dx
     shape = (n0, n1, n2)
-    _viscous_flux(0, flat, shape, inv_dx, vx, fx)
-    _viscous_flux(1, flat, shape, inv_dx, vy, fy)
-    _viscous_flux(2, flat, shape, inv_dx, vz, fz)
+    _viscous_flux(0, flat, shape, inv_dx, vx, fx, tx)
+    _viscous_flux(1, flat, shape, inv_dx, vy, fy, ty)
+    _viscous_flux(2, flat, shape, inv_dx, vz, fz, tz)
     for i in numba.prange(n0):
         for c in range(3):
             for j in range(n1):
@@ -180,6 +267,33 @@ def implicit_operator_into(v, eps, scale, t, dx, bc_kind, bc_par, vx, vy, vz, pa
 
 
 @numba.njit(cache=True)
+def tangent_operator_into(v, eps, scale, t, dx, bc_kind, bc_par, vx, vy, vz, tx, ty, tz, pad,
+                          fx, fy, fz, out):
+    """The Newton (Jacobian) operator of the semi-implicit momentum equation,
+    ``eps v - scale f'(v)``, where ``f'`` is the derivative of the frictional viscous force
+    at the velocity whose face viscosities ``vx, vy, vz`` and flow directions ``tx, ty, tz``
+    :func:`face_tangents` computed (``bc_par`` homogeneous: ``v`` is a correction).
+    Work arrays as :func:`implicit_operator_into`. Its reference in the tests is the
+    central difference of the fused kernel's numpy twin."""
+    return _force_into(v, t, dx, bc_kind, bc_par, vx, vy, vz, pad, fx, fy, fz, eps, scale, True,
+                       out, tx, ty, tz)
+
+
+@numba.njit(cache=True)
+def face_tangents(state, t, dx, mat, bc_kind, bc_par, vx, vy, vz, tx, ty, tz):
+    """Fill (mu, kap) (Pa s) and the flow directions N (-) of :func:`_face_tangents` on all
+    faces from ``state`` (4, nx, ny, nz) at time t (s); ``tx`` has shape (6, nx+1, ny, nz),
+    ``ty`` (6, nx, ny+1, nz), ``tz`` (6, nx, ny, nz+1) (:func:`tangent_arrays`)."""
+    pad = _padded(state[0], state[1:], t, bc_kind, bc_par)
+    flat = pad.reshape((4, -1))
+    shape = (state.shape[1], state.shape[2], state.shape[3])
+    inv_dx = 1.0 / dx
+    _face_tangents(0, flat, shape, inv_dx, mat, vx, tx)
+    _face_tangents(1, flat, shape, inv_dx, mat, vy, ty)
+    _face_tangents(2, flat, shape, inv_dx, mat, vz, tz)
+
+
+@numba.njit(cache=True)
 def viscous_force(v, t, dx, bc_kind, bc_par, vx, vy, vz):
     """Viscous force density -div(T_visc) (Pa/m) of velocity ``v`` (3, nx, ny, nz) with
     frozen face viscosities; walls move as ``bc_par`` says at time t (s)."""
@@ -206,6 +320,13 @@ def face_arrays(shape) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             np.empty((2, n0, n1, n2 + 1)))
 
 
+def tangent_arrays(shape) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Empty flow-direction face arrays (six symmetric slots) for ``shape`` (nx, ny, nz)."""
+    n0, n1, n2 = shape
+    return (np.empty((6, n0 + 1, n1, n2)), np.empty((6, n0, n1 + 1, n2)),
+            np.empty((6, n0, n1, n2 + 1)))
+
+
 def homogeneous_bc_par(bc_par: np.ndarray) -> np.ndarray:
     """The same boundaries with every wall at rest (the linear part of f)."""
     par = bc_par.copy()
@@ -215,4 +336,4 @@ def homogeneous_bc_par(bc_par: np.ndarray) -> np.ndarray:
 
 __all__ = ["BC_PERIODIC", "face_arrays", "force_buffers", "viscous_force_into",
            "implicit_operator_into", "face_viscosities", "homogeneous_bc_par",
-           "viscous_force"]
+           "viscous_force", "face_tangents", "tangent_arrays", "tangent_operator_into"]

@@ -154,3 +154,81 @@ def test_implicit_operator_into_is_eps_v_minus_scale_force(bcs):
                                    *work[:4], np.full_like(v, np.nan))
     ref = state[0] * v - scale * V.viscous_force(v, 0.3, dx, bc_kind, bc_par, *faces)
     np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
+
+
+def _viscous_force_np(state, t, dx, mat, bc_kind, bc_par):
+    """Nonlinear viscous force of ``state`` from the fused kernel's numpy twin (Pa/m)."""
+    no_visc = mat.copy()
+    no_visc[K.MAT_VISCOUS] = 0.0
+    g = np.zeros(3)
+    return mat[K.MAT_RHO_S] * state[0] * (
+        K.evolution_rate_np(state, t, dx, g, mat, bc_kind, bc_par)[1:]
+        - K.evolution_rate_np(state, t, dx, g, no_visc, bc_kind, bc_par)[1:])
+
+
+@pytest.mark.parametrize("kind", [K.KIND_NEWTONIAN, K.KIND_POWDER])
+@pytest.mark.parametrize("bcs", BC_CASES)
+def test_tangent_operator_is_the_derivative_of_the_viscous_force(kind, bcs):
+    """Newton's operator ``eps y - s f'(v) y`` equals ``eps y - s`` times the central
+    difference of the nonlinear viscous force of the fused kernel's numpy twin, to the
+    difference's O(h^2); with NaN-filled work arrays."""
+    rng = np.random.default_rng(21)
+    shape = (4, 1, 5) if bcs[2] == K.BC_PERIODIC else (4, 6, 5)
+    state = _random_state(rng, shape)
+    dx = np.array([0.004, 0.003, 0.005])
+    bc_kind, bc_par = _boundaries(bcs)
+    mat = _material(kind)
+    faces = V.face_arrays(shape)
+    tangents = V.tangent_arrays(shape)
+    V.face_tangents(state, 0.3, dx, mat, bc_kind, bc_par, *faces, *tangents)
+    work = V.force_buffers(shape)
+    for w in work:
+        w[...] = np.nan
+    y = rng.standard_normal(state[1:].shape)
+    scale = 2e-4
+    got = V.tangent_operator_into(y, state[0], scale, 0.3, dx, bc_kind,
+                                  V.homogeneous_bc_par(bc_par), *faces, *tangents, *work[:4],
+                                  np.full_like(y, np.nan))
+    h = 1e-5
+    plus, minus = state.copy(), state.copy()
+    plus[1:] += h * y
+    minus[1:] -= h * y
+    d_force = (_viscous_force_np(plus, 0.3, dx, mat, bc_kind, bc_par)
+               - _viscous_force_np(minus, 0.3, dx, mat, bc_kind, bc_par)) / (2 * h)
+    ref = state[0] * y - scale * d_force
+    np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-7 * np.abs(ref).max())
+    # and it is not the frozen-viscosity (Picard) operator, whose difference is O(1)
+    picard = V.implicit_operator_into(y, state[0], scale, 0.3, dx, bc_kind,
+                                      V.homogeneous_bc_par(bc_par), *faces, *work[:4],
+                                      np.empty_like(y))
+    gap = np.abs(picard - ref).max() / np.abs(scale * d_force).max()
+    assert (gap > 1e-2) if kind == K.KIND_POWDER else (gap < 1e-9)
+
+
+def test_tangent_annihilates_the_velocity_of_a_rate_independent_law():
+    """With gdot_min = 0 and the walls at rest the frictional force is homogeneous of degree
+    0 in v (f(c v) = f(v)), so by Euler's theorem f'(v) v = 0: the Newton operator maps v
+    to eps v, while the frozen-viscosity operator does not. :func:`face_tangents` also
+    writes the same (mu, kap) as :func:`face_viscosities`."""
+    rng = np.random.default_rng(22)
+    state = _random_state(rng)
+    dx = np.array([0.004, 0.003, 0.005])
+    bc_kind, bc_par = _boundaries(BC_CASES[0])
+    rest = V.homogeneous_bc_par(bc_par)
+    mat = _material(K.KIND_POWDER)
+    mat[K.MAT_GDOT_MIN] = 0.0
+    a, b = V.face_arrays(state.shape[1:]), V.face_arrays(state.shape[1:])
+    tangents = V.tangent_arrays(state.shape[1:])
+    V.face_viscosities(state, 0.3, dx, mat, bc_kind, rest, *a)
+    V.face_tangents(state, 0.3, dx, mat, bc_kind, rest, *b, *tangents)
+    for fa, fb in zip(a, b):
+        np.testing.assert_array_equal(fa, fb)
+    work = V.force_buffers(state.shape[1:])
+    v, eps, scale = state[1:], state[0], 2e-4
+    newton = V.tangent_operator_into(v, eps, scale, 0.3, dx, bc_kind, rest, *b, *tangents,
+                                     *work[:4], np.empty_like(v))
+    force = np.abs(scale * V.viscous_force(v, 0.3, dx, bc_kind, rest, *b)).max()
+    assert np.abs(newton - eps * v).max() < 1e-10 * force
+    picard = V.implicit_operator_into(v, eps, scale, 0.3, dx, bc_kind, rest, *b, *work[:4],
+                                      np.empty_like(v))
+    assert np.abs(picard - eps * v).max() > 0.5 * force
