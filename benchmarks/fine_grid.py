@@ -13,6 +13,8 @@ time (s); ``FINE_GRID_NAME`` names the result files (default ``fine_grid``).
 ``FINE_GRID_RESUME=1`` continues the run stored there from its last state (a long run in
 pieces: stop one with Ctrl-C / SIGINT, the file keeps every stored state and each piece's
 wall time and solver counts as ``segments``, which the JSON reports with their sum).
+``FINE_GRID_NONLINEAR`` (``picard`` or ``newton``) sets ``run.nonlinear``, also for one
+piece of a resumed run.
 
 Progress (simulated time, wall time) is printed at every stored state. Reported: wall time of the run and, apart, the warm-up (numba compile + first steps on a
 tiny grid), steps, accepted step range, Picard and GMRES totals, rejected steps, steps
@@ -74,7 +76,11 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, grid=None, t_end=No
     t0 = time.perf_counter()
     Simulation(_scene([2, 6, 3], T / 256), progress=False).run()  # compile (cached on disk)
     warm_up = time.perf_counter() - t0
-    sim = Simulation(_scene(spec["grid"], spec["t_end"]), store, progress=False, resume=resume)
+    # FINE_GRID_NONLINEAR: run.nonlinear of this piece (a resumed piece may switch it)
+    nonlinear = env.get("FINE_GRID_NONLINEAR")
+    extra = [f'run.nonlinear="{nonlinear}"'] if nonlinear else []
+    sim = Simulation(_scene(spec["grid"], spec["t_end"], *extra), store, progress=False,
+                     resume=resume)
     t_start = time.perf_counter()
 
     def progress(state, t):

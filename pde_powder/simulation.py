@@ -85,12 +85,15 @@ class Simulation:
             twin, for tests only)
         resume: continue the run stored in ``output`` from its last state (at time
             ``t_start``) to ``run.t_end``, appending to the file; the file must hold full
-            states of eps and v, written by the same scene (only ``run.t_end``,
-            ``diagnostics.progress`` and the ``description`` may differ)
+            states of eps and v, written by the same scene (only the keys of
+            :attr:`RESUME_MAY_CHANGE` may differ)
     """
 
-    #: scene keys a resumed run may change (none of them changes what is computed)
-    RESUME_MAY_CHANGE = ("run.t_end", "diagnostics.progress", "description")
+    #: scene keys a resumed run may change: none changes the equations or the tolerances
+    #: they are solved to (run.nonlinear and run.preconditioner only change how a step's
+    #: systems are solved, so a long run can continue with a faster solver)
+    RESUME_MAY_CHANGE = ("run.t_end", "diagnostics.progress", "description", "run.nonlinear",
+                         "run.preconditioner")
 
     def __init__(self, scene: Scene, output: str | Path | None = None, *,
                  progress: bool | None = None, rate: str = "numba", resume: bool = False):
@@ -295,7 +298,8 @@ class Simulation:
                              linear_rtol=run.linear_rtol,
                              implicit_pressure=run.pressure == "implicit",
                              pressure_theta=run.pressure_theta,
-                             preconditioner=run.preconditioner, cfl=run.cfl,
+                             preconditioner=run.preconditioner, nonlinear=run.nonlinear,
+                             cfl=run.cfl,
                              v_ref=self.scene.reference_speed,
                              dt_max=run.dt_max if run.dt_max is not None else run.save_every,
                              dt_min=run.dt_min, breakpoints=self.breakpoints(),
@@ -433,7 +437,8 @@ class Simulation:
                    "t_stored": t_stored, "wall_time_s": wall}
         counts = getattr(controller.solver, "info", {}).get("semi_implicit", {})
         segment.update({k: counts[k] for k in ("steps", "rejected", "picard_total",
-                                               "gmres_total") if k in counts})
+                                               "newton_steps", "gmres_total") if k in counts})
+        segment["nonlinear"] = self.scene.run.nonlinear
         meta = {
             "segments": [*before, segment],
             "stop_reason": failure or (STOP_INTERRUPTED if interrupted

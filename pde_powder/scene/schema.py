@@ -28,6 +28,8 @@ PRESSURE_TREATMENTS = ("implicit", "explicit")
 #: run.preconditioner of the semi-implicit stepper (the registry of
 #: pde_powder.stepping.preconditioners; a test keeps the two equal)
 PRECONDITIONER_NAMES = ("amg", "jacobi", "sgs")
+#: run.nonlinear: how the semi-implicit stepper solves its nonlinear viscous system
+NONLINEAR_SOLVERS = ("newton", "picard")
 DEFAULT_TRACKERS = ("mass_drift", "max_speed", "instability_guard")
 STORED_FIELDS = ("eps", "v")
 #: axes a stored plane can be normal to
@@ -220,7 +222,10 @@ class Run:
     linearised pressure in the implicit solve, the step is bound by advection only;
     "explicit": bound by the acoustic limit), pressure_theta (implicit weight theta in
     [0.5, 1] of the new pressure: 1 = backward Euler, damps acoustic waves; 0.5 = Crank-
-    Nicolson, keeps them), preconditioner ("sgs" | "jacobi" | "amg") and,
+    Nicolson, keeps them), preconditioner ("sgs" | "jacobi" | "amg"), nonlinear ("picard":
+    frozen viscosities, Anderson-accelerated; "newton": Newton steps with the exact tangent
+    of the frictional law after one Picard iteration, faster in developed flow, slower right
+    after an impulsive start; both stop at picard_tol) and,
     with adaptive = true, tolerance (local error of a step relative to the wall speed),
     cfl (target Courant number of the actual velocity), dt_max and dt_min (s)."""
 
@@ -237,6 +242,7 @@ class Run:
     pressure: str = "explicit"
     pressure_theta: float = 0.5
     preconditioner: str = "sgs"
+    nonlinear: str = "picard"
     dt_max: float | None = None
     dt_min: float = 1e-9
     backend: str = "numpy"
@@ -606,6 +612,7 @@ def _run(value: Any) -> Run:
                                  0.5, 1.0, lo_closed=True, hi_closed=True),
         preconditioner=_choice("run.preconditioner", t.get("preconditioner", d.preconditioner),
                                PRECONDITIONER_NAMES),
+        nonlinear=_choice("run.nonlinear", t.get("nonlinear", d.nonlinear), NONLINEAR_SOLVERS),
         dt_max=None if t.get("dt_max") is None else _positive("run.dt_max", t["dt_max"], "s"),
         dt_min=_positive("run.dt_min", t.get("dt_min", d.dt_min), "s"),
     )

@@ -100,6 +100,18 @@ class SemiImplicitSolver(SolverBase):
         krylov: ``"numba"`` (:func:`.krylov.gmres`: scipy's algorithm and stopping rule
             with threaded, fused Gram-Schmidt) or ``"scipy"``
             (:func:`scipy.sparse.linalg.gmres`)
+        nonlinear: ``"picard"`` (frozen viscosities, Anderson-accelerated) or ``"newton"``:
+            Picard iterations, then Newton steps with the exact tangent of the frictional
+            law (:func:`~pde_powder.physics.viscous_ops.tangent_operator_into`) from the
+            iteration after the first one whose change fell by less than the factor
+            ``newton_stall`` (0, the default: from the second iteration). Where the law is
+            rate-independent Picard contracts slowly (a handful of wall cells held the 1 mm
+            paper box at 10-20 iterations a step), Newton does not. A Newton step whose
+            change grows, or whose GMRES solve needs more than ``newton_gmres`` times the
+            last Picard solve's iterations (at least 100; the solve is then dropped), is
+            followed by a Picard iteration; after two dropped solves the step ends with
+            Picard. Both stop on the same change criterion, so they solve the same step to
+            ``picard_tol``
         backend: ignored (always the numpy loop around compiled kernels)
     """
 
@@ -111,6 +123,8 @@ class SemiImplicitSolver(SolverBase):
                  pressure_theta: float = 0.5, preconditioner: str = "amg", rebuild_iters: int = 25,
                  reuse_steps: int = 5, gmres_restart: int = 10,
                  extrapolate: bool = True, krylov: str = "numba",
+                 nonlinear: str = "picard", newton_stall: float = 0.0,
+                 newton_gmres: int = 10,
                  adaptive: bool = False, tolerance: float = 1e-3, cfl: float = 0.5,
                  v_ref: float = 0.0, dt_max: float = math.inf, dt_min: float = 1e-9,
                  breakpoints: tuple = (), **kwargs):
@@ -132,6 +146,13 @@ class SemiImplicitSolver(SolverBase):
         if krylov not in ("numba", "scipy"):
             raise ValueError(f"krylov: {krylov!r} is not 'numba' or 'scipy'")
         self.krylov = krylov
+        if nonlinear not in ("picard", "newton"):
+            raise ValueError(f"nonlinear: {nonlinear!r} is not 'picard' or 'newton'")
+        if not 0.0 <= newton_stall <= 1.0:
+            raise ValueError(f"newton_stall: {newton_stall} is not in [0, 1]")
+        self.nonlinear = nonlinear
+        self.newton_stall = float(newton_stall)
+        self.newton_gmres = int(newton_gmres)
         self.picard_tol = picard_tol
         self.picard_max = picard_max
         self.linear_rtol = linear_rtol
@@ -182,6 +203,11 @@ class SemiImplicitSolver(SolverBase):
         restart = self.gmres_restart
         own_krylov = self.krylov == "numba"
         krylov_basis = np.empty((min(restart, n) + 1, n)) if own_krylov else None
+        newton = self.nonlinear == "newton" and not newtonian
+        newton_stall, newton_gmres = self.newton_stall, self.newton_gmres
+        tangents = V.tangent_arrays(shape) if newton else None
+        stats["newton_steps"] = 0
+        stats["newton_abandoned"] = 0  # Newton solves cut off at their GMRES budget
         age = [0]  # sub-steps since the last preconditioner setup
         stats["retries"] = 0
         stats["precond_setups"] = 0
@@ -241,9 +267,18 @@ class SemiImplicitSolver(SolverBase):
                     rhs0 = rhs0 + ((1.0 - theta) / theta) * lagged
             xs: list[np.ndarray] = []
             fs: list[np.ndarray] = []
+            prev_change = np.inf
+            # Newton: on once Picard stalls, off for the rest of the step after a failure
+            newton_on, newton_fails = False, 0
+            picard_next = False  # after a Newton step that failed or grew the change
+            picard_count = 20  # GMRES iterations of the last Picard solve
             for it in range(1, picard_max + 1):
+                use_newton = newton_on and newton_fails < 2 and not picard_next
                 trial[1:] = x
-                V.face_viscosities(trial, t1, dx, mat, kind, par, *faces)
+                if use_newton:
+                    V.face_tangents(trial, t1, dx, mat, kind, par, *faces, *tangents)
+                else:
+                    V.face_viscosities(trial, t1, dx, mat, kind, par, *faces)
                 b = rhs0 + scale * V.viscous_force(zeros, t1, dx, kind, par, *faces)
                 # Jacobi and SGS are set up for every Picard iterate (cheap); AMG's setup is reused
                 # across iterates and steps until a solve needs more than rebuild_iters
@@ -254,10 +289,15 @@ class SemiImplicitSolver(SolverBase):
                     precond.update(eps0, faces, scale, extra)
                     age[0] = 0
 
-                def matvec(y):
+                def matvec(y, tangent=False):
                     y3 = y.reshape(x.shape)
-                    out = V.implicit_operator_into(y3, eps0, scale, t1, dx, kind, par_h,
-                                                   *faces, *work[:4], np.empty_like(y3))
+                    if tangent:
+                        out = V.tangent_operator_into(y3, eps0, scale, t1, dx, kind, par_h,
+                                                      *faces, *tangents, *work[:4],
+                                                      np.empty_like(y3))
+                    else:
+                        out = V.implicit_operator_into(y3, eps0, scale, t1, dx, kind, par_h,
+                                                       *faces, *work[:4], np.empty_like(y3))
                     if grad_div is not None:
                         grad_div.subtract_from(y, out)
                     return out.ravel()
@@ -267,7 +307,28 @@ class SemiImplicitSolver(SolverBase):
                 def callback(_):
                     count[0] += 1
 
-                if own_krylov:
+                if use_newton:
+                    # J d = -F(x), F(x) = A(mu(x)) x - b(mu(x)); the correction is solved to
+                    # the same absolute residual as a Picard solve (rtol |b|), so it is
+                    # no less accurate and needs fewer iterations as F shrinks
+                    r = matvec(x.ravel()) - b.ravel()
+                    r_norm = float(np.linalg.norm(r))
+                    eta = min(0.5, rtol * float(np.linalg.norm(b)) / max(r_norm, 1e-300))
+                    eta = max(eta, rtol)
+                    budget = max(100, newton_gmres * picard_count)
+                    sol, info = krylov.gmres(lambda y: matvec(y, True), precond.apply, -r,
+                                             np.zeros(n), rtol=eta, restart=restart,
+                                             maxiter=-(-budget // restart), callback=callback,
+                                             work=krylov_basis)
+                    stats["newton_steps"] += 1
+                    if info != 0:  # too hard a system here: a Picard iteration instead
+                        stats["gmres_total"] += count[0]
+                        newton_fails += 1
+                        stats["newton_abandoned"] += 1
+                        picard_next = True
+                        continue
+                    sol = x.ravel() + sol
+                elif own_krylov:
                     sol, info = krylov.gmres(matvec, precond.apply, b.ravel(), x.ravel(),
                                              rtol=rtol, restart=restart, maxiter=200,
                                              callback=callback, work=krylov_basis)
@@ -278,6 +339,8 @@ class SemiImplicitSolver(SolverBase):
                                       callback=callback, callback_type="pr_norm")
                 iterations = count[0]
                 last_count = iterations
+                if not use_newton:
+                    picard_count = iterations
                 if info != 0:
                     raise ConvergenceError(
                         f"semi-implicit: GMRES did not converge at t = {t:.6g} s (info {info}); "
@@ -291,7 +354,18 @@ class SemiImplicitSolver(SolverBase):
                     break
                 if change < best[0]:
                     best[0], best[1] = change, g_x
-                x = _anderson_update(x, g_x, resid, xs, fs, anderson)
+                if use_newton:
+                    picard_next = change > prev_change
+                    x = g_x
+                    xs.clear()  # the Picard history does not describe Newton iterates
+                    fs.clear()
+                else:
+                    picard_next = False
+                    if newton and (newton_stall == 0.0
+                                   or (it >= 2 and change > newton_stall * prev_change)):
+                        newton_on = True
+                    x = _anderson_update(x, g_x, resid, xs, fs, anderson)
+                prev_change = change
             else:
                 stats["picard_failed"] += picard_max
                 stats["history"].append((t, dt, -picard_max, stats["gmres_total"] - gmres_start))

@@ -44,8 +44,15 @@ def test_fixed_step_resume_is_the_unbroken_run(tmp_path):
 def test_adaptive_resume_stays_within_the_step_tolerance(tmp_path):
     # the adaptive step restarts small at the resume point, so the step sequence differs;
     # both runs must stay as close to a tight-tolerance run as the controller promises
-    Simulation(_scene(0.03), tmp_path / "a.h5", progress=False).run()
+    # the resumed piece may also switch the nonlinear solver (it solves the same step to
+    # the same tolerance): the file records which piece used which
+    Simulation(_scene(0.03, 'run.nonlinear="newton"'), tmp_path / "a.h5", progress=False).run()
     res = Simulation(_scene(0.06), tmp_path / "a.h5", progress=False, resume=True).run()
+    stored = read_output(tmp_path / "a.h5")
+    assert [seg["nonlinear"] for seg in stored.info["segments"]] == ["newton", "picard"]
+    assert stored.info["segments"][0]["newton_steps"] > 0
+    assert stored.info["segments"][1]["newton_steps"] == 0
+    stored.close()
     whole = Simulation(_scene(0.06), None, progress=False).run()
     tight = Simulation(_scene(0.06, "run.tolerance=1e-5"), None, progress=False).run()
     for r in (res, whole):

@@ -138,7 +138,8 @@ def test_unknown_key_nested():
     d["run"]["t_ned"] = 1.0
     msg = error_of(d)
     assert msg == ("unknown scene key 'run.t_ned'; allowed keys in [run]: adaptive, backend, "
-                   "cfl, dt, dt_max, dt_min, linear_rtol, picard_max, picard_tol, preconditioner, "
+                   "cfl, dt, dt_max, dt_min, linear_rtol, nonlinear, picard_max, picard_tol, "
+                   "preconditioner, "
                    "pressure, pressure_theta, save_every, stepper, t_end, tolerance")
     d = powder()
     d["walls"]["y_lo"]["sped"] = 1.0
@@ -428,6 +429,11 @@ def test_semi_implicit_options_are_validated():
     for bad in ("0.4", "1.5", "nan"):
         with pytest.raises(SceneError, match=r"run.pressure_theta .*\[0.5, 1\]"):
             load_scene("paper-box", [f"run.pressure_theta={bad}"])
+    assert load_scene("paper-box").run.nonlinear == "picard"
+    assert load_scene("paper-box", ['run.nonlinear="newton"']).run.nonlinear == "newton"
+    with pytest.raises(SceneError, match=r"run.nonlinear = 'anderson' must be one of 'newton', "
+                                         r"'picard'"):
+        load_scene("paper-box", ['run.nonlinear="anderson"'])
 
 
 # ------------------------------------------------------------------ diagnostics.planes

@@ -99,17 +99,19 @@ def test_uncapped_hydrostatic_column_stays_at_rest_at_1000x_the_explicit_step(pr
     assert abs((-wf["z_lo"][2] - wf["z_hi"][2]) / weight - 1) < balance_tol
 
 
-@pytest.mark.parametrize("precond", sorted(PRECONDITIONERS))
-def test_uncapped_powder_shear_transmits_p_sin_phi_at_1000x_the_explicit_step(precond):
+@pytest.mark.parametrize("precond,nonlinear",
+                         [(p, "newton") for p in sorted(PRECONDITIONERS)] + [("sgs", "picard")])
+def test_uncapped_powder_shear_transmits_p_sin_phi_at_1000x_the_explicit_step(precond,
+                                                                              nonlinear):
     """Powder between walls sliding at +-U (uniform eps, no gravity): the wall shear stress
     is P sin(phi), independent of the rate (spec 5.2), reached with dt >> explicit limit,
-    with every registered preconditioner."""
+    with every registered preconditioner and both nonlinear solvers."""
     scene = load_scene("plates", [
         "material={kind=\"powder\"}", "initial.kind=\"uniform\"", "initial.eps=0.58",
         "grid.cells=[1,16,1]", "walls.y_lo={kind=\"moving\",speed=0.05,waveform=\"constant\"}",
         "walls.y_hi={kind=\"moving\",speed=-0.05,waveform=\"constant\"}", SEMI,
         "run.t_end=0.03", "run.save_every=0.01", "run.dt=1e-4", TRACKERS,
-        f"run.preconditioner=\"{precond}\""])
+        f"run.preconditioner=\"{precond}\"", f"run.nonlinear=\"{nonlinear}\""])
     sim = Simulation(scene, progress=False)
     assert sim.dt > 1000 * sim.limits["viscous"]
     res = sim.run()
@@ -330,3 +332,28 @@ def test_extrapolated_first_picard_iterate_changes_cost_not_result():
     assert dv < 1e-2 * V0, dv
     assert float(np.abs(s1[0] - s0[0]).max()) < 1e-4
     assert p1 < p0, (p1, p0)
+
+
+def test_newton_and_picard_converge_to_the_same_steps_newton_in_fewer_iterations():
+    """Both nonlinear solvers iterate to the same fixed point of each step's equations:
+    with a tight picard_tol (1e-8) ten fixed steps of the paper box after the impulsive
+    start (walls sliding, 3 x 16 x 5 cells, dt 1000x the explicit viscous limit) agree to
+    1e-6 of the wall speed; Newton needs well under half of Picard's iterations."""
+    runs = {}
+    for nonlinear in ("picard", "newton"):
+        scene = load_scene("paper-box", ["grid.cells=[3,16,5]", "run.t_end=0.01",
+                                         "run.save_every=0.01", FIXED, "run.dt=1e-3",
+                                         "run.picard_tol=1e-8", "run.picard_max=400",
+                                         f"run.nonlinear=\"{nonlinear}\"",
+                                         'diagnostics.trackers=["mass_drift"]'])
+        sim = Simulation(scene, progress=False)
+        assert sim.dt > 1000 * sim.limits["viscous"]
+        res = sim.run()
+        st = res.info["solver"]["semi_implicit"]
+        assert st["retries"] == 0 and st["picard_unconverged"] == 0
+        runs[nonlinear] = (res.state.data.copy(), st["picard_total"], st["newton_steps"])
+    (s_p, it_p, n_p), (s_n, it_n, n_n) = runs["picard"], runs["newton"]
+    assert n_p == 0 and n_n > 0
+    assert float(np.abs(s_n[1:] - s_p[1:]).max()) < 1e-6 * V0
+    assert float(np.abs(s_n[0] - s_p[0]).max()) < 1e-9
+    assert it_n < 0.5 * it_p, (it_n, it_p)
