@@ -1,0 +1,127 @@
+"""Picard against Newton (``run.nonlinear``) on ``paper-box``, in the two regimes of the run.
+
+``python -m benchmarks nonlinear [--tiny]``
+
+Full (about 5 min on the 2-core machine): 14 x 112 x 26 cells (2 mm), adaptive semi-implicit
+stepper with the implicit pressure (the scene's default run), side by side in one process:
+
+- ``start``: from rest, the walls starting impulsively, 0 -> 0.44 s (T/4);
+- ``developed``: from the state at t = 0.22 s (computed once with Picard and stored), to
+  0.33 s: the flow between two wall switches, where Picard stalls on a few wall cells.
+
+Each regime runs once per solver after a warm-up (numba compile and first steps on a tiny
+grid, reported apart). Reported: wall time, steps (rejected), nonlinear iterations (Newton
+steps among them), Newton solves dropped at their GMRES budget, GMRES iterations, and the
+largest difference of the final states (v relative to the wall speed, eps). Tiny (the CI
+test): 3 x 16 x 5 cells, 0 -> T/32 and T/32 -> T/16. Writes ``nonlinear.json`` and
+``nonlinear.png``.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pde_powder.scene.builtins import T, V0
+from pde_powder.simulation import Simulation
+
+from ._common import finish
+from .fine_grid import _scene
+from .stepper_comparison import machine_info
+
+FULL = {"grid": [14, 112, 26], "start": (0.0, 0.44), "developed": (0.22, 0.33)}
+TINY = {"grid": [3, 16, 5], "start": (0.0, T / 32), "developed": (T / 32, T / 16)}
+SOLVERS = ("picard", "newton")
+
+
+def _one(grid, t_end, nonlinear, save_every, store=None) -> tuple[dict, np.ndarray]:
+    """Run to ``t_end`` (s), resumed from ``store`` when given; (row, final state)."""
+    scene = _scene(grid, t_end, f'run.nonlinear="{nonlinear}"', f"run.save_every={save_every!r}")
+    sim = Simulation(scene, store, progress=False, resume=store is not None)
+    t0 = time.perf_counter()
+    res = sim.run()
+    wall = time.perf_counter() - t0
+    st = res.info["solver"]["semi_implicit"]
+    row = {"nonlinear": nonlinear, "t_start_s": sim.t_start, "t_end_s": t_end, "wall_s": wall,
+           "steps": st["steps"], "rejected": st["rejected"],
+           "iterations": st["picard_total"], "newton_steps": st["newton_steps"],
+           "newton_dropped": st["newton_abandoned"], "gmres_total": st["gmres_total"],
+           "mass_drift": res.trackers["mass_drift"].values[-1]}
+    return row, res.state.data.copy()
+
+
+def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
+    """Run both regimes with both solvers; returns the dict written to ``nonlinear.json``."""
+    spec = TINY if tiny else FULL
+    grid = spec["grid"]
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    for nl in SOLVERS:  # compile (cached on disk) outside the timings
+        Simulation(_scene([2, 6, 3], T / 256, f'run.nonlinear="{nl}"'), progress=False).run()
+    warm_up = time.perf_counter() - t0
+    out = {"benchmark": "nonlinear", "tiny": bool(tiny), "machine": machine_info(),
+           "grid": grid, "warm_up_s": warm_up, "regimes": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        start_file = Path(tmp) / "start.h5"
+        t_mid = spec["developed"][0]
+        # every run stores at the same interval, so the developed regime can resume
+        save_every = min(T / 16, t_mid)
+        # the stored state the developed regime starts from (Picard, not timed)
+        Simulation(_scene(grid, t_mid, f"run.save_every={save_every!r}"), start_file,
+                   progress=False).run()
+        for regime in ("start", "developed"):
+            rows, states = [], []
+            for nl in SOLVERS:
+                store = None
+                if regime == "developed":
+                    store = Path(tmp) / f"{nl}.h5"
+                    shutil.copy(start_file, store)
+                row, state = _one(grid, spec[regime][1], nl, save_every, store)
+                rows.append(row)
+                states.append(state)
+            ref = states[0]
+            for row, state in zip(rows, states):
+                row["dv_over_v0"] = float(np.abs(state[1:] - ref[1:]).max()) / V0
+                row["deps"] = float(np.abs(state[0] - ref[0]).max())
+            rows[1]["speedup_vs_picard"] = rows[0]["wall_s"] / rows[1]["wall_s"]
+            out["regimes"][regime] = rows
+    return finish("nonlinear", out, out_dir, plot, table, t0=t0)
+
+
+def table(out: dict) -> None:
+    print(f"paper-box {out['grid']}, warm-up {out['warm_up_s']:.1f} s")
+    print("| regime | solver | wall | steps (rej) | iterations (Newton) | dropped | GMRES | "
+          "max dv / v0 | max deps |")
+    for regime, rows in out["regimes"].items():
+        for r in rows:
+            print(f"| {regime} {r['t_start_s']:.3g}-{r['t_end_s']:.3g} s | {r['nonlinear']} | "
+                  f"{r['wall_s']:.1f} s | {r['steps']} ({r['rejected']}) | {r['iterations']} "
+                  f"({r['newton_steps']}) | {r['newton_dropped']} | {r['gmres_total']} | "
+                  f"{r['dv_over_v0']:.1e} | {r['deps']:.1e} |")
+
+
+def plot(out: dict, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
+    regimes = list(out["regimes"])
+    x = np.arange(len(regimes))
+    for ax, key, label in ((axes[0], "wall_s", "wall time (s)"),
+                           (axes[1], "gmres_total", "GMRES iterations")):
+        for k, nl in enumerate(SOLVERS):
+            vals = [out["regimes"][r][k][key] for r in regimes]
+            ax.bar(x + (k - 0.5) * 0.38, vals, 0.38, label=nl)
+        ax.set_xticks(x, regimes)
+        ax.set_ylabel(label)
+    axes[0].legend()
+    fig.suptitle(f"paper-box {out['grid']}: Picard vs Newton")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
