@@ -35,28 +35,6 @@ from .fv_kernel import (
 )
 
 
-@numba.njit(cache=True, parallel=True)
-def _face_viscosities(a, flat, shape, inv_dx, mat, visc):
-    """Face viscosities (mu, kap) in Pa s of the padded state ``flat`` on the faces normal
-    to axis ``a`` into ``visc`` (2, nf0, nf1, nf2)."""
-    st0, st1, sa, o0, o1, o2 = _face_layout(a, shape)
-    strides = (st0, st1, 1)
-    nf0, nf1, nf2 = visc.shape[1], visc.shape[2], visc.shape[3]
-    for i in numba.prange(nf0):
-        grad = np.empty((3, 3))
-        for j in range(nf1):
-            for k in range(nf2):
-                L = (i + o0) * st0 + (j + o1) * st1 + (k + o2)
-                R = L + sa
-                _face_gradient(flat, 1, L, R, a, strides, inv_dx, grad)
-                divv = grad[0, 0] + grad[1, 1] + grad[2, 2]
-                p_l = _cell_pressure(flat[0, L], mat)
-                p_r = _cell_pressure(flat[0, R], mat)
-                mu, kap = _face_viscosity(grad, divv, 0.5 * (p_l + p_r), mat)
-                visc[0, i, j, k] = mu
-                visc[1, i, j, k] = kap
-
-
 @numba.njit(inline="always", cache=True)
 def _sym_index(p, q):
     """Slot of the symmetric pair (p, q) in the order xx, yy, zz, xy, yz, xz."""
@@ -70,13 +48,14 @@ def _sym_index(p, q):
 
 
 @numba.njit(cache=True, parallel=True)
-def _face_tangents(a, flat, shape, inv_dx, mat, visc, tens):
-    """Face viscosities (as :func:`_face_viscosities`) and the unit flow direction
-    ``N = M(g) / q`` (1, six slots xx, yy, zz, xy, yz, xz) of the frictional law on the
-    faces normal to axis ``a``, where ``M(g) = -sin^2(phi) (g + g^T) - (1 - 2/3 sin^2(phi))
-    (div v) I`` and the viscous stress is ``kap M(g)``. ``N`` is 0 where the law is not
-    rate-dependent in that way (Newtonian, capped, P = 0 or q = 0): there the tangent is
-    the frozen-viscosity operator."""
+def _face_viscosities(a, flat, shape, inv_dx, mat, visc, tens):
+    """Face viscosities (mu, kap) in Pa s of the padded state ``flat`` on the faces normal
+    to axis ``a`` into ``visc`` (2, nf0, nf1, nf2), and, unless ``tens`` is None (that
+    branch is then compiled away), the unit flow direction ``N = M(g) / q`` (1, six slots
+    xx, yy, zz, xy, yz, xz) of the frictional law into ``tens``, where
+    ``M(g) = -sin^2(phi) (g + g^T) - (1 - 2/3 sin^2(phi)) (div v) I`` and the viscous stress
+    is ``kap M(g)``. ``N`` is 0 where the law is not rate-dependent in that way (Newtonian,
+    capped, P = 0 or q = 0): there the tangent is the frozen-viscosity operator."""
     st0, st1, sa, o0, o1, o2 = _face_layout(a, shape)
     strides = (st0, st1, 1)
     nf0, nf1, nf2 = visc.shape[1], visc.shape[2], visc.shape[3]
@@ -97,6 +76,8 @@ def _face_tangents(a, flat, shape, inv_dx, mat, visc, tens):
                 mu, kap = _face_viscosity(grad, divv, p_f, mat)
                 visc[0, i, j, k] = mu
                 visc[1, i, j, k] = kap
+                if tens is None:
+                    continue
                 live = powder and p_f > 0.0 and kap > 0.0 and math.isfinite(kap)
                 if live and mu_cap > 0.0 and mu >= mu_cap:
                     live = False
@@ -123,7 +104,7 @@ def _viscous_flux(a, flat, shape, inv_dx, visc, flux, tens):
     operations and summation order as :func:`~pde_powder.physics.fv_kernel._face_gradient`,
     so the inner loop over the contiguous axis has no temporary array.
 
-    With the flow directions ``tens`` of :func:`_face_tangents` (not None) it is the
+    With the flow directions ``tens`` of :func:`_face_viscosities` (not None) it is the
     linearised (Newton) flux ``kap [M(g) + N (N : g)]``, which needs all nine entries;
     ``tens=None`` compiles that branch away."""
     st0, st1, sa, o0, o1, o2 = _face_layout(a, shape)
@@ -205,9 +186,9 @@ def face_viscosities(state, t, dx, mat, bc_kind, bc_par, vx, vy, vz):
     flat = pad.reshape((4, -1))
     shape = (state.shape[1], state.shape[2], state.shape[3])
     inv_dx = 1.0 / dx
-    _face_viscosities(0, flat, shape, inv_dx, mat, vx)
-    _face_viscosities(1, flat, shape, inv_dx, mat, vy)
-    _face_viscosities(2, flat, shape, inv_dx, mat, vz)
+    _face_viscosities(0, flat, shape, inv_dx, mat, vx, None)
+    _face_viscosities(1, flat, shape, inv_dx, mat, vy, None)
+    _face_viscosities(2, flat, shape, inv_dx, mat, vz, None)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -281,16 +262,16 @@ def tangent_operator_into(v, eps, scale, t, dx, bc_kind, bc_par, vx, vy, vz, tx,
 
 @numba.njit(cache=True)
 def face_tangents(state, t, dx, mat, bc_kind, bc_par, vx, vy, vz, tx, ty, tz):
-    """Fill (mu, kap) (Pa s) and the flow directions N (-) of :func:`_face_tangents` on all
+    """Fill (mu, kap) (Pa s) and the flow directions N (-) of :func:`_face_viscosities` on all
     faces from ``state`` (4, nx, ny, nz) at time t (s); ``tx`` has shape (6, nx+1, ny, nz),
     ``ty`` (6, nx, ny+1, nz), ``tz`` (6, nx, ny, nz+1) (:func:`tangent_arrays`)."""
     pad = _padded(state[0], state[1:], t, bc_kind, bc_par)
     flat = pad.reshape((4, -1))
     shape = (state.shape[1], state.shape[2], state.shape[3])
     inv_dx = 1.0 / dx
-    _face_tangents(0, flat, shape, inv_dx, mat, vx, tx)
-    _face_tangents(1, flat, shape, inv_dx, mat, vy, ty)
-    _face_tangents(2, flat, shape, inv_dx, mat, vz, tz)
+    _face_viscosities(0, flat, shape, inv_dx, mat, vx, tx)
+    _face_viscosities(1, flat, shape, inv_dx, mat, vy, ty)
+    _face_viscosities(2, flat, shape, inv_dx, mat, vz, tz)
 
 
 @numba.njit(cache=True)
