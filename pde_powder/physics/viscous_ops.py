@@ -180,15 +180,17 @@ def _padded(eps, v, t, bc_kind, bc_par):
 
 
 @numba.njit(cache=True)
-def face_viscosities(state, t, dx, mat, bc_kind, bc_par, vx, vy, vz):
-    """Fill (mu, kap) (Pa s) on all faces from ``state`` (4, nx, ny, nz) at time t (s)."""
+def face_viscosities(state, t, dx, mat, bc_kind, bc_par, vx, vy, vz, tx=None, ty=None,
+                     tz=None):
+    """Fill (mu, kap) (Pa s) on all faces from ``state`` (4, nx, ny, nz) at time t (s), and
+    the flow directions into ``tx, ty, tz`` if given (:func:`face_tangents`)."""
     pad = _padded(state[0], state[1:], t, bc_kind, bc_par)
     flat = pad.reshape((4, -1))
     shape = (state.shape[1], state.shape[2], state.shape[3])
     inv_dx = 1.0 / dx
-    _face_viscosities(0, flat, shape, inv_dx, mat, vx, None)
-    _face_viscosities(1, flat, shape, inv_dx, mat, vy, None)
-    _face_viscosities(2, flat, shape, inv_dx, mat, vz, None)
+    _face_viscosities(0, flat, shape, inv_dx, mat, vx, tx)
+    _face_viscosities(1, flat, shape, inv_dx, mat, vy, ty)
+    _face_viscosities(2, flat, shape, inv_dx, mat, vz, tz)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -265,13 +267,7 @@ def face_tangents(state, t, dx, mat, bc_kind, bc_par, vx, vy, vz, tx, ty, tz):
     """Fill (mu, kap) (Pa s) and the flow directions N (-) of :func:`_face_viscosities` on all
     faces from ``state`` (4, nx, ny, nz) at time t (s); ``tx`` has shape (6, nx+1, ny, nz),
     ``ty`` (6, nx, ny+1, nz), ``tz`` (6, nx, ny, nz+1) (:func:`tangent_arrays`)."""
-    pad = _padded(state[0], state[1:], t, bc_kind, bc_par)
-    flat = pad.reshape((4, -1))
-    shape = (state.shape[1], state.shape[2], state.shape[3])
-    inv_dx = 1.0 / dx
-    _face_viscosities(0, flat, shape, inv_dx, mat, vx, tx)
-    _face_viscosities(1, flat, shape, inv_dx, mat, vy, ty)
-    _face_viscosities(2, flat, shape, inv_dx, mat, vz, tz)
+    face_viscosities(state, t, dx, mat, bc_kind, bc_par, vx, vy, vz, tx, ty, tz)
 
 
 @numba.njit(cache=True)
