@@ -268,7 +268,8 @@ class SemiImplicitSolver(SolverBase):
             xs: list[np.ndarray] = []
             fs: list[np.ndarray] = []
             prev_change = np.inf
-            # Newton: on once Picard stalls, off for the rest of the step after a failure
+            # Newton: on after the first Picard iteration (with newton_stall > 0: once Picard
+            # stalls); after two dropped solves Picard for the rest of the step
             newton_on, newton_fails = False, 0
             picard_next = False  # after a Newton step that failed or grew the change
             picard_count = 20  # GMRES iterations of the last Picard solve
