@@ -49,7 +49,7 @@ def _one(grid, t_end, nonlinear, save_every, store=None) -> tuple[dict, np.ndarr
     row = {"nonlinear": nonlinear, "t_start_s": sim.t_start, "t_end_s": t_end, "wall_s": wall,
            "steps": st["steps"], "rejected": st["rejected"],
            "iterations": st["picard_total"], "newton_steps": st["newton_steps"],
-           "newton_dropped": st["newton_abandoned"], "gmres_total": st["gmres_total"],
+           "newton_dropped": st["newton_dropped"], "gmres_total": st["gmres_total"],
            "mass_drift": res.trackers["mass_drift"].values[-1]}
     return row, res.state.data.copy()
 

@@ -438,7 +438,8 @@ class Simulation:
         counts = getattr(controller.solver, "info", {}).get("semi_implicit", {})
         segment.update({k: counts[k] for k in ("steps", "rejected", "picard_total",
                                                "newton_steps", "gmres_total") if k in counts})
-        segment["nonlinear"] = self.scene.run.nonlinear
+        if counts:  # the semi-implicit stepper: which nonlinear solver this piece used
+            segment["nonlinear"] = self.scene.run.nonlinear
         meta = {
             "segments": [*before, segment],
             "stop_reason": failure or (STOP_INTERRUPTED if interrupted

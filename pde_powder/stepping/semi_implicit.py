@@ -101,10 +101,8 @@ class SemiImplicitSolver(SolverBase):
             with threaded, fused Gram-Schmidt) or ``"scipy"``
             (:func:`scipy.sparse.linalg.gmres`)
         nonlinear: ``"picard"`` (frozen viscosities, Anderson-accelerated) or ``"newton"``:
-            Picard iterations, then Newton steps with the exact tangent of the frictional
-            law (:func:`~pde_powder.physics.viscous_ops.tangent_operator_into`) from the
-            iteration after the first one whose change fell by less than the factor
-            ``newton_stall`` (0, the default: from the second iteration). Where the law is
+            one Picard iteration, then Newton steps with the exact tangent of the frictional
+            law (:func:`~pde_powder.physics.viscous_ops.tangent_operator_into`). Where the law is
             rate-independent Picard contracts slowly (a handful of wall cells held the 1 mm
             paper box at 10-20 iterations a step), Newton does not. A Newton step whose
             change grows, or whose GMRES solve needs more than ``newton_gmres`` times the
@@ -116,6 +114,8 @@ class SemiImplicitSolver(SolverBase):
     """
 
     name = "semi-implicit"
+    #: values of ``nonlinear`` (the scene's run.nonlinear; a test keeps the two equal)
+    NONLINEAR = ("newton", "picard")
 
     def __init__(self, pde, *, backend: str = "numpy", picard_tol: float = 1e-3,
                  picard_max: int = 30, linear_rtol: float = 1e-8, max_halvings: int = 4,
@@ -123,8 +123,7 @@ class SemiImplicitSolver(SolverBase):
                  pressure_theta: float = 0.5, preconditioner: str = "amg", rebuild_iters: int = 25,
                  reuse_steps: int = 5, gmres_restart: int = 10,
                  extrapolate: bool = True, krylov: str = "numba",
-                 nonlinear: str = "picard", newton_stall: float = 0.0,
-                 newton_gmres: int = 10,
+                 nonlinear: str = "picard", newton_gmres: int = 10,
                  adaptive: bool = False, tolerance: float = 1e-3, cfl: float = 0.5,
                  v_ref: float = 0.0, dt_max: float = math.inf, dt_min: float = 1e-9,
                  breakpoints: tuple = (), **kwargs):
@@ -146,12 +145,9 @@ class SemiImplicitSolver(SolverBase):
         if krylov not in ("numba", "scipy"):
             raise ValueError(f"krylov: {krylov!r} is not 'numba' or 'scipy'")
         self.krylov = krylov
-        if nonlinear not in ("picard", "newton"):
-            raise ValueError(f"nonlinear: {nonlinear!r} is not 'picard' or 'newton'")
-        if not 0.0 <= newton_stall <= 1.0:
-            raise ValueError(f"newton_stall: {newton_stall} is not in [0, 1]")
+        if nonlinear not in self.NONLINEAR:
+            raise ValueError(f"nonlinear: {nonlinear!r} is not one of {self.NONLINEAR}")
         self.nonlinear = nonlinear
-        self.newton_stall = float(newton_stall)
         self.newton_gmres = int(newton_gmres)
         self.picard_tol = picard_tol
         self.picard_max = picard_max
@@ -204,10 +200,10 @@ class SemiImplicitSolver(SolverBase):
         own_krylov = self.krylov == "numba"
         krylov_basis = np.empty((min(restart, n) + 1, n)) if own_krylov else None
         newton = self.nonlinear == "newton" and not newtonian
-        newton_stall, newton_gmres = self.newton_stall, self.newton_gmres
+        newton_gmres = self.newton_gmres
         tangents = V.tangent_arrays(shape) if newton else None
         stats["newton_steps"] = 0
-        stats["newton_abandoned"] = 0  # Newton solves cut off at their GMRES budget
+        stats["newton_dropped"] = 0  # Newton solves cut off at their GMRES budget
         age = [0]  # sub-steps since the last preconditioner setup
         stats["retries"] = 0
         stats["precond_setups"] = 0
@@ -268,13 +264,12 @@ class SemiImplicitSolver(SolverBase):
             xs: list[np.ndarray] = []
             fs: list[np.ndarray] = []
             prev_change = np.inf
-            # Newton: on after the first Picard iteration (with newton_stall > 0: once Picard
-            # stalls); after two dropped solves Picard for the rest of the step
-            newton_on, newton_fails = False, 0
+            # Newton from the second iteration; after two dropped solves Picard for the rest
+            newton_fails = 0
             picard_next = False  # after a Newton step that failed or grew the change
             picard_count = 20  # GMRES iterations of the last Picard solve
             for it in range(1, picard_max + 1):
-                use_newton = newton_on and newton_fails < 2 and not picard_next
+                use_newton = newton and it > 1 and newton_fails < 2 and not picard_next
                 trial[1:] = x
                 if use_newton:
                     V.face_tangents(trial, t1, dx, mat, kind, par, *faces, *tangents)
@@ -325,7 +320,7 @@ class SemiImplicitSolver(SolverBase):
                     if info != 0:  # too hard a system here: a Picard iteration instead
                         stats["gmres_total"] += count[0]
                         newton_fails += 1
-                        stats["newton_abandoned"] += 1
+                        stats["newton_dropped"] += 1
                         picard_next = True
                         continue
                     sol = x.ravel() + sol
@@ -362,9 +357,6 @@ class SemiImplicitSolver(SolverBase):
                     fs.clear()
                 else:
                     picard_next = False
-                    if newton and (newton_stall == 0.0
-                                   or (it >= 2 and change > newton_stall * prev_change)):
-                        newton_on = True
                     x = _anderson_update(x, g_x, resid, xs, fs, anderson)
                 prev_change = change
             else:

@@ -232,3 +232,10 @@ def test_tangent_annihilates_the_velocity_of_a_rate_independent_law():
     picard = V.implicit_operator_into(v, eps, scale, 0.3, dx, bc_kind, rest, *b, *work[:4],
                                       np.empty_like(v))
     assert np.abs(picard - eps * v).max() > 0.5 * force
+
+
+def test_nonlinear_solver_names_match_the_scene_schema():
+    from pde_powder.scene.schema import NONLINEAR_SOLVERS
+    from pde_powder.stepping.semi_implicit import SemiImplicitSolver
+
+    assert set(NONLINEAR_SOLVERS) == set(SemiImplicitSolver.NONLINEAR)
