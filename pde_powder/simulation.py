@@ -228,6 +228,23 @@ class Simulation:
                 points.add((float(wall.phase or 0.0), float(wall.period) / 2.0))
         return tuple(sorted(points))
 
+    def _resume_dt(self) -> float | None:
+        """The first step (s) of an adaptive semi-implicit run resumed between wall switches:
+        the step its last piece proposed (segment ``dt_next``), capped by run.dt_max. ``None``
+        for a fresh run, a resume on a wall switch (the walls restart impulsively, so the
+        step restarts small) or a file written before segments recorded it."""
+        if self.resumed_from is None or not self.resumed_from.segments:
+            return None
+        dt_next = self.resumed_from.segments[-1].get("dt_next")
+        if dt_next is None or not math.isfinite(dt_next) or dt_next <= 0:
+            return None
+        t = self.t_start
+        for phase, interval in self.breakpoints():
+            if abs(t - (phase + round((t - phase) / interval) * interval)) < 1e-12 * max(1.0, t):
+                return None
+        run = self.scene.run
+        return min(float(dt_next), run.dt_max if run.dt_max is not None else run.save_every)
+
     def _warn_if_above_limit(self) -> None:
         """Warn when a fixed run.dt exceeds an explicit stepper's stability limit: the guard
         stops a blow-up, but a run of only a few such steps can end with a finite,
@@ -303,6 +320,7 @@ class Simulation:
                              v_ref=self.scene.reference_speed,
                              dt_max=run.dt_max if run.dt_max is not None else run.save_every,
                              dt_min=run.dt_min, breakpoints=self.breakpoints(),
+                             **({"dt_resume": self._resume_dt()} if adaptive_semi else {}),
                              **(solver_options or {}))
         controller = Controller(solver, t_range=(self.t_start, run.t_end), tracker=ordered)
         state = self.state0.copy()
@@ -437,7 +455,8 @@ class Simulation:
                    "t_stored": t_stored, "wall_time_s": wall}
         counts = getattr(controller.solver, "info", {}).get("semi_implicit", {})
         segment.update({k: counts[k] for k in ("steps", "rejected", "picard_total",
-                                               "newton_steps", "gmres_total") if k in counts})
+                                               "newton_steps", "gmres_total", "dt_next")
+                        if k in counts})
         if counts:  # the semi-implicit stepper: which nonlinear solver this piece used
             segment["nonlinear"] = self.scene.run.nonlinear
         meta = {

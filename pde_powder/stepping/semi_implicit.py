@@ -110,6 +110,12 @@ class SemiImplicitSolver(SolverBase):
             followed by a Picard iteration; after two dropped solves the step ends with
             Picard. Both stop on the same change criterion, so they solve the same step to
             ``picard_tol``
+        adaptive, tolerance, cfl, v_ref, dt_max, dt_min, breakpoints: the step-size
+            control (:meth:`step_size_control`); ``breakpoints`` are (phase, interval) in s
+            of the wall switches, where steps restart from the first step ``dt``
+        dt_resume: adaptive mode's first step (s) when it differs from the first step after
+            a wall switch: a run resumed between switches goes on with the step its last
+            piece proposed (``None``: the ``dt`` the run starts with)
         backend: ignored (always the numpy loop around compiled kernels)
     """
 
@@ -126,8 +132,9 @@ class SemiImplicitSolver(SolverBase):
                  nonlinear: str = "picard", newton_gmres: int = 10,
                  adaptive: bool = False, tolerance: float = 1e-3, cfl: float = 0.5,
                  v_ref: float = 0.0, dt_max: float = math.inf, dt_min: float = 1e-9,
-                 breakpoints: tuple = (), **kwargs):
+                 breakpoints: tuple = (), dt_resume: float | None = None, **kwargs):
         super().__init__(pde, backend="numpy")
+        self.dt_resume = dt_resume
         self.adaptive = adaptive
         self.tolerance = tolerance
         self.cfl = cfl
@@ -410,8 +417,10 @@ class SemiImplicitSolver(SolverBase):
         inv_dx = np.where(active, 1.0 / dx, 0.0)
         mat = self.pde.mat
         eps_max = mat[K.MAT_EPS_MAX] if mat[K.MAT_KIND] == K.KIND_POWDER else math.inf
-        ctl = {"dt": float(self.info["dt"]), "rate_prev": None}
-        restart_dt = ctl["dt"]  # the first step (Simulation keeps it small)
+        restart_dt = float(self.info["dt"])  # the first step (Simulation keeps it small)
+        # a run resumed between wall switches goes on with the step its last piece proposed
+        # (the error history is not kept: the first step's rate is not extrapolated)
+        ctl = {"dt": float(self.dt_resume or restart_dt), "rate_prev": None}
         tol, cfl, dt_max, dt_min = self.tolerance, self.cfl, self.dt_max, self.dt_min
         breakpoints = self.breakpoints
 

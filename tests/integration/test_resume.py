@@ -42,8 +42,8 @@ def test_fixed_step_resume_is_the_unbroken_run(tmp_path):
 
 
 def test_adaptive_resume_stays_within_the_step_tolerance(tmp_path):
-    # the adaptive step restarts small at the resume point, so the step sequence differs;
-    # both runs must stay as close to a tight-tolerance run as the controller promises
+    # the resumed step sequence differs from the unbroken one (no error history across
+    # the resume point); both runs must stay as close to a tight-tolerance run as the controller promises
     # the resumed piece may also switch the nonlinear solver (it solves the same step to
     # the same tolerance): the file records which piece used which
     Simulation(_scene(0.03, 'run.nonlinear="newton"'), tmp_path / "a.h5", progress=False).run()
@@ -61,6 +61,29 @@ def test_adaptive_resume_stays_within_the_step_tolerance(tmp_path):
         assert np.abs(r.state.data[0] - tight.state.data[0]).max() < 5e-4
     # mass conserved across the break: the resumed run starts from the stored eps
     assert res.state.data[0].sum() == pytest.approx(whole.state.data[0].sum(), rel=1e-13)
+
+
+def _first_step(res):
+    return res.info["solver"]["semi_implicit"]["dt_min_used"]
+
+
+def test_adaptive_resume_goes_on_with_the_proposed_step(tmp_path):
+    # between wall switches a resumed run continues with the step the controller proposed
+    # when the last piece ended; on a switch the walls restart impulsively, so it restarts
+    # from the small first step as at t = 0
+    out = tmp_path / "a.h5"
+    fresh = Simulation(_scene(0.03), out, progress=False).run()
+    proposed = read_output(out).info["segments"][-1]["dt_next"]
+    assert proposed > 100 * _first_step(fresh)  # grown from the impulsive start
+    res = Simulation(_scene(0.06), out, progress=False, resume=True).run()
+    assert _first_step(res) > 0.5 * proposed
+    # the same resume point made a wall switch (period 0.06 s: switches every 0.03 s)
+    switch = [f"walls.{w}.period=0.06" for w in ("y_lo", "y_hi")]
+    out2 = tmp_path / "b.h5"
+    Simulation(_scene(0.03, *switch), out2, progress=False).run()
+    res2 = Simulation(_scene(0.06, *switch), out2, progress=False, resume=True).run()
+    # (the first-step rule, min(1e-3 save interval, 1e-2 acoustic limit), at the stored state)
+    assert _first_step(res2) <= _first_step(fresh) < 0.01 * proposed
 
 
 def test_resume_refuses_what_it_cannot_continue(tmp_path):
