@@ -1,17 +1,22 @@
-"""Picard against Newton (``run.nonlinear``) on ``paper-box``, in the two regimes of the run.
+"""Picard, Newton and auto (``run.nonlinear``) on ``paper-box``, in the two regimes of the run.
 
 ``python -m benchmarks nonlinear [--tiny]``
 
-Full (about 5 min on the 2-core machine): 14 x 112 x 26 cells (2 mm), adaptive semi-implicit
-stepper with the implicit pressure (the scene's default run), side by side in one process:
+Full (about 11 min on the 2-core machine): 14 x 112 x 26 cells (2 mm), adaptive
+semi-implicit stepper with the implicit pressure (the scene's default run), side by side in
+one process:
 
 - ``start``: from rest, the walls starting impulsively, 0 -> 0.44 s (T/4);
-- ``developed``: from the state at t = 0.22 s (computed once with Picard and stored), to
-  0.33 s: the flow between two wall switches, where Picard stalls on a few wall cells.
+- ``developed``: from the state at t = 0.44 s (computed once with Picard and stored), to the
+  next wall switch at 0.88 s: the flow between two switches, where Picard stalls on a few
+  wall cells. The resumed run goes on with the step the stored piece proposed.
 
-Each regime runs once per solver after a warm-up (numba compile and first steps on a tiny
-grid, reported apart). Reported: wall time, steps (rejected), nonlinear iterations (Newton
-steps among them), Newton solves dropped at their GMRES budget, GMRES iterations, and the
+Each regime runs ``repeats`` times per solver (2; tiny 1), the solvers alternating within
+each repeat, after a warm-up (numba compile and first steps on a tiny grid, reported
+apart); ``wall_s`` is the median over the repeats, the counts are those of the first repeat
+(the runs are deterministic). Reported: wall time, steps (rejected), nonlinear iterations (Newton
+steps among them), Newton solves dropped at their GMRES budget, attempts auto kept
+Picard-only after a drop, GMRES iterations, and the
 largest difference of the final states (v relative to the wall speed, eps). Tiny (the CI
 test): 3 x 16 x 5 cells, 0 -> T/32 and T/32 -> T/16. Writes ``nonlinear.json`` and
 ``nonlinear.png``.
@@ -20,6 +25,7 @@ test): 3 x 16 x 5 cells, 0 -> T/32 and T/32 -> T/16. Writes ``nonlinear.json`` a
 from __future__ import annotations
 
 import shutil
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -33,9 +39,11 @@ from ._common import finish
 from .fine_grid import _scene
 from .stepper_comparison import machine_info
 
-FULL = {"grid": [14, 112, 26], "start": (0.0, 0.44), "developed": (0.22, 0.33)}
-TINY = {"grid": [3, 16, 5], "start": (0.0, T / 32), "developed": (T / 32, T / 16)}
-SOLVERS = ("picard", "newton")
+FULL = {"grid": [14, 112, 26], "start": (0.0, T / 4), "developed": (T / 4, T / 2),
+        "repeats": 2}
+TINY = {"grid": [3, 16, 5], "start": (0.0, T / 32), "developed": (T / 32, T / 16),
+        "repeats": 1}
+SOLVERS = ("picard", "newton", "auto")
 
 
 def _one(grid, t_end, nonlinear, save_every, store=None) -> tuple[dict, np.ndarray]:
@@ -49,7 +57,8 @@ def _one(grid, t_end, nonlinear, save_every, store=None) -> tuple[dict, np.ndarr
     row = {"nonlinear": nonlinear, "t_start_s": sim.t_start, "t_end_s": t_end, "wall_s": wall,
            "steps": st["steps"], "rejected": st["rejected"],
            "iterations": st["picard_total"], "newton_steps": st["newton_steps"],
-           "newton_dropped": st["newton_dropped"], "gmres_total": st["gmres_total"],
+           "newton_dropped": st["newton_dropped"], "newton_waited": st["newton_waited"],
+           "gmres_total": st["gmres_total"],
            "mass_drift": res.trackers["mass_drift"].values[-1]}
     return row, res.state.data.copy()
 
@@ -65,7 +74,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
         Simulation(_scene([2, 6, 3], T / 256, f'run.nonlinear="{nl}"'), progress=False).run()
     warm_up = time.perf_counter() - t0
     out = {"benchmark": "nonlinear", "tiny": bool(tiny), "machine": machine_info(),
-           "grid": grid, "warm_up_s": warm_up, "regimes": {}}
+           "grid": grid, "warm_up_s": warm_up, "repeats": spec["repeats"], "regimes": {}}
     with tempfile.TemporaryDirectory() as tmp:
         start_file = Path(tmp) / "start.h5"
         t_mid = spec["developed"][0]
@@ -75,33 +84,42 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
         Simulation(_scene(grid, t_mid, f"run.save_every={save_every!r}"), start_file,
                    progress=False).run()
         for regime in ("start", "developed"):
-            rows, states = [], []
+            rows, states, walls = {}, {}, {nl: [] for nl in SOLVERS}
+            for _ in range(spec["repeats"]):
+                for nl in SOLVERS:
+                    store = None
+                    if regime == "developed":
+                        store = Path(tmp) / f"{nl}.h5"
+                        shutil.copy(start_file, store)
+                    row, state = _one(grid, spec[regime][1], nl, save_every, store)
+                    walls[nl].append(row["wall_s"])
+                    rows.setdefault(nl, row)
+                    states.setdefault(nl, state)
             for nl in SOLVERS:
-                store = None
-                if regime == "developed":
-                    store = Path(tmp) / f"{nl}.h5"
-                    shutil.copy(start_file, store)
-                row, state = _one(grid, spec[regime][1], nl, save_every, store)
-                rows.append(row)
-                states.append(state)
+                rows[nl]["wall_s"] = statistics.median(walls[nl])
+                rows[nl]["wall_repeats_s"] = walls[nl]
+            rows, states = [rows[nl] for nl in SOLVERS], [states[nl] for nl in SOLVERS]
             ref = states[0]
             for row, state in zip(rows, states):
                 row["dv_over_v0"] = float(np.abs(state[1:] - ref[1:]).max()) / V0
                 row["deps"] = float(np.abs(state[0] - ref[0]).max())
-            rows[1]["speedup_vs_picard"] = rows[0]["wall_s"] / rows[1]["wall_s"]
+            for row in rows[1:]:
+                row["speedup_vs_picard"] = rows[0]["wall_s"] / row["wall_s"]
             out["regimes"][regime] = rows
     return finish("nonlinear", out, out_dir, plot, table, t0=t0)
 
 
 def table(out: dict) -> None:
-    print(f"paper-box {out['grid']}, warm-up {out['warm_up_s']:.1f} s")
-    print("| regime | solver | wall | steps (rej) | iterations (Newton) | dropped | GMRES | "
-          "max dv / v0 | max deps |")
+    print(f"paper-box {out['grid']}, warm-up {out['warm_up_s']:.1f} s, wall: median of "
+          f"{out.get('repeats', 1)} repeats")
+    print("| regime | solver | wall | steps (rej) | iterations (Newton) | dropped | waited | "
+          "GMRES | max dv / v0 | max deps |")
     for regime, rows in out["regimes"].items():
         for r in rows:
             print(f"| {regime} {r['t_start_s']:.3g}-{r['t_end_s']:.3g} s | {r['nonlinear']} | "
                   f"{r['wall_s']:.1f} s | {r['steps']} ({r['rejected']}) | {r['iterations']} "
-                  f"({r['newton_steps']}) | {r['newton_dropped']} | {r['gmres_total']} | "
+                  f"({r['newton_steps']}) | {r['newton_dropped']} | {r.get('newton_waited', 0)} | "
+                  f"{r['gmres_total']} | "
                   f"{r['dv_over_v0']:.1e} | {r['deps']:.1e} |")
 
 
@@ -115,13 +133,14 @@ def plot(out: dict, path: Path) -> None:
     x = np.arange(len(regimes))
     for ax, key, label in ((axes[0], "wall_s", "wall time (s)"),
                            (axes[1], "gmres_total", "GMRES iterations")):
+        width = 0.8 / len(SOLVERS)
         for k, nl in enumerate(SOLVERS):
             vals = [out["regimes"][r][k][key] for r in regimes]
-            ax.bar(x + (k - 0.5) * 0.38, vals, 0.38, label=nl)
+            ax.bar(x + (k - 0.5 * (len(SOLVERS) - 1)) * width, vals, width, label=nl)
         ax.set_xticks(x, regimes)
         ax.set_ylabel(label)
     axes[0].legend()
-    fig.suptitle(f"paper-box {out['grid']}: Picard vs Newton")
+    fig.suptitle(f"paper-box {out['grid']}: Picard, Newton and auto")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

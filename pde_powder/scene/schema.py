@@ -29,7 +29,7 @@ PRESSURE_TREATMENTS = ("implicit", "explicit")
 #: pde_powder.stepping.preconditioners; a test keeps the two equal)
 PRECONDITIONER_NAMES = ("amg", "jacobi", "sgs")
 #: run.nonlinear: how the semi-implicit stepper solves its nonlinear viscous system
-NONLINEAR_SOLVERS = ("newton", "picard")
+NONLINEAR_SOLVERS = ("auto", "newton", "picard")
 DEFAULT_TRACKERS = ("mass_drift", "max_speed", "instability_guard")
 STORED_FIELDS = ("eps", "v")
 #: axes a stored plane can be normal to
@@ -225,7 +225,8 @@ class Run:
     Nicolson, keeps them), preconditioner ("sgs" | "jacobi" | "amg"), nonlinear ("picard":
     frozen viscosities, Anderson-accelerated; "newton": Newton steps with the exact tangent
     of the frictional law after one Picard iteration, faster in developed flow, slower right
-    after an impulsive start; both stop at picard_tol) and,
+    after an impulsive start; "auto": Newton, backing off to Picard for 1, 2, 4, ... steps
+    after each step whose Newton solve ran past its GMRES budget; all stop at picard_tol) and,
     with adaptive = true, tolerance (local error of a step relative to the wall speed),
     cfl (target Courant number of the actual velocity), dt_max and dt_min (s)."""
 

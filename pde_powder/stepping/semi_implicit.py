@@ -106,10 +106,15 @@ class SemiImplicitSolver(SolverBase):
             rate-independent Picard contracts slowly (a handful of wall cells held the 1 mm
             paper box at 10-20 iterations a step), Newton does not. A Newton step whose
             change grows, or whose GMRES solve needs more than ``newton_gmres`` times the
-            last Picard solve's iterations (at least 100; the solve is then dropped), is
+            last Picard solve's iterations (at least ``newton_gmres_min``; the solve is then
+            dropped), is
             followed by a Picard iteration; after two dropped solves the step ends with
             Picard. Both stop on the same change criterion, so they solve the same step to
-            ``picard_tol``
+            ``picard_tol``. ``"auto"``: Newton, but a step (or failed attempt) with a
+            dropped Newton solve makes the next k attempts Picard only (k = 1, 2, 4, ... up
+            to :attr:`AUTO_WAIT_MAX` while the drops go on; back to 1 after a Newton step
+            without one): after an impulsive wall start Newton's linear systems are hard and
+            Picard is faster, in developed flow Newton is
         adaptive, tolerance, cfl, v_ref, dt_max, dt_min, breakpoints: the step-size
             control (:meth:`step_size_control`); ``breakpoints`` are (phase, interval) in s
             of the wall switches, where steps restart from the first step ``dt``
@@ -121,7 +126,9 @@ class SemiImplicitSolver(SolverBase):
 
     name = "semi-implicit"
     #: values of ``nonlinear`` (the scene's run.nonlinear; a test keeps the two equal)
-    NONLINEAR = ("newton", "picard")
+    NONLINEAR = ("auto", "newton", "picard")
+    #: most steps ``auto`` waits with Picard after a dropped Newton solve
+    AUTO_WAIT_MAX = 64
 
     def __init__(self, pde, *, backend: str = "numpy", picard_tol: float = 1e-3,
                  picard_max: int = 30, linear_rtol: float = 1e-8, max_halvings: int = 4,
@@ -129,7 +136,7 @@ class SemiImplicitSolver(SolverBase):
                  pressure_theta: float = 0.5, preconditioner: str = "amg", rebuild_iters: int = 25,
                  reuse_steps: int = 5, gmres_restart: int = 10,
                  extrapolate: bool = True, krylov: str = "numba",
-                 nonlinear: str = "picard", newton_gmres: int = 10,
+                 nonlinear: str = "picard", newton_gmres: int = 10, newton_gmres_min: int = 100,
                  adaptive: bool = False, tolerance: float = 1e-3, cfl: float = 0.5,
                  v_ref: float = 0.0, dt_max: float = math.inf, dt_min: float = 1e-9,
                  breakpoints: tuple = (), dt_resume: float | None = None, **kwargs):
@@ -156,6 +163,7 @@ class SemiImplicitSolver(SolverBase):
             raise ValueError(f"nonlinear: {nonlinear!r} is not one of {self.NONLINEAR}")
         self.nonlinear = nonlinear
         self.newton_gmres = int(newton_gmres)
+        self.newton_gmres_min = int(newton_gmres_min)
         self.picard_tol = picard_tol
         self.picard_max = picard_max
         self.linear_rtol = linear_rtol
@@ -206,11 +214,34 @@ class SemiImplicitSolver(SolverBase):
         restart = self.gmres_restart
         own_krylov = self.krylov == "numba"
         krylov_basis = np.empty((min(restart, n) + 1, n)) if own_krylov else None
-        newton = self.nonlinear == "newton" and not newtonian
-        newton_gmres = self.newton_gmres
+        newton = self.nonlinear in ("newton", "auto") and not newtonian
+        auto = self.nonlinear == "auto" and newton
+        # auto's back-off: Picard-only attempts still to wait, the wait after the next drop,
+        # and whether the last attempt tried Newton with the drop count before it
+        backoff = {"wait": 0, "next": 1, "tried": False, "dropped": 0}
+        auto_wait_max = self.AUTO_WAIT_MAX
+        newton_gmres, newton_gmres_min = self.newton_gmres, self.newton_gmres_min
         tangents = V.tangent_arrays(shape) if newton else None
         stats["newton_steps"] = 0
         stats["newton_dropped"] = 0  # Newton solves cut off at their GMRES budget
+        stats["newton_waited"] = 0  # attempts auto made Picard-only after a drop
+
+        def newton_this_attempt() -> bool:
+            """auto: judge the last attempt that tried Newton, then decide for this one."""
+            if not auto:
+                return newton
+            if backoff["tried"]:
+                if stats["newton_dropped"] > backoff["dropped"]:
+                    backoff["wait"] = backoff["next"]
+                    backoff["next"] = min(2 * backoff["next"], auto_wait_max)
+                else:
+                    backoff["next"] = 1
+            backoff["tried"] = backoff["wait"] == 0
+            backoff["dropped"] = stats["newton_dropped"]
+            if not backoff["tried"]:
+                backoff["wait"] -= 1
+                stats["newton_waited"] += 1
+            return backoff["tried"]
         age = [0]  # sub-steps since the last preconditioner setup
         stats["retries"] = 0
         stats["precond_setups"] = 0
@@ -272,11 +303,12 @@ class SemiImplicitSolver(SolverBase):
             fs: list[np.ndarray] = []
             prev_change = np.inf
             # Newton from the second iteration; after two dropped solves Picard for the rest
+            newton_step = newton_this_attempt()
             newton_fails = 0
             picard_next = False  # after a Newton step that failed or grew the change
             picard_count = 20  # GMRES iterations of the last Picard solve
             for it in range(1, picard_max + 1):
-                use_newton = newton and it > 1 and newton_fails < 2 and not picard_next
+                use_newton = newton_step and it > 1 and newton_fails < 2 and not picard_next
                 trial[1:] = x
                 if use_newton:
                     V.face_tangents(trial, t1, dx, mat, kind, par, *faces, *tangents)
@@ -318,7 +350,7 @@ class SemiImplicitSolver(SolverBase):
                     r_norm = float(np.linalg.norm(r))
                     eta = min(0.5, rtol * float(np.linalg.norm(b)) / max(r_norm, 1e-300))
                     eta = max(eta, rtol)
-                    budget = max(100, newton_gmres * picard_count)
+                    budget = max(newton_gmres_min, newton_gmres * picard_count)
                     sol, info = krylov.gmres(lambda y: matvec(y, True), precond.apply, -r,
                                              np.zeros(n), rtol=eta, restart=restart,
                                              maxiter=-(-budget // restart), callback=callback,

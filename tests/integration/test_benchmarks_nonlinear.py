@@ -1,5 +1,5 @@
-"""The Picard-vs-Newton benchmark in tiny mode: files, both regimes and solvers, the same
-states to the Picard tolerance, mass conserved, Newton actually used (no timing
+"""The Picard / Newton / auto benchmark in tiny mode: files, both regimes and all solvers,
+the same states to the Picard tolerance, mass conserved, Newton actually used (no timing
 assertions)."""
 
 from __future__ import annotations
@@ -16,11 +16,13 @@ def test_nonlinear_tiny(tmp_path):
     assert set(data["regimes"]) == {"start", "developed"}
     for rows in data["regimes"].values():
         assert [r["nonlinear"] for r in rows] == list(nonlinear.SOLVERS)
-        picard, newton = rows
+        picard, newton, auto = rows
         assert picard["newton_steps"] == 0 and newton["newton_steps"] > 0
-        assert newton["t_start_s"] == picard["t_start_s"]
+        assert auto["newton_steps"] > 0
         for r in rows:
+            assert r["t_start_s"] == picard["t_start_s"]
             assert r["steps"] > 0 and abs(r["mass_drift"]) < 1e-12
         # the adaptive steps differ, so the states agree to the step tolerance (1e-3 v0)
-        assert newton["dv_over_v0"] < 1e-2 and newton["deps"] < 1e-3
+        for r in (newton, auto):
+            assert r["dv_over_v0"] < 1e-2 and r["deps"] < 1e-3
     assert data["regimes"]["developed"][0]["t_start_s"] > 0

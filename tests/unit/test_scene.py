@@ -431,8 +431,9 @@ def test_semi_implicit_options_are_validated():
             load_scene("paper-box", [f"run.pressure_theta={bad}"])
     assert load_scene("paper-box").run.nonlinear == "picard"
     assert load_scene("paper-box", ['run.nonlinear="newton"']).run.nonlinear == "newton"
-    with pytest.raises(SceneError, match=r"run.nonlinear = 'anderson' must be one of 'newton', "
-                                         r"'picard'"):
+    assert load_scene("paper-box", ['run.nonlinear="auto"']).run.nonlinear == "auto"
+    with pytest.raises(SceneError, match=r"run.nonlinear = 'anderson' must be one of 'auto', "
+                                         r"'newton', 'picard'"):
         load_scene("paper-box", ['run.nonlinear="anderson"'])
 
 

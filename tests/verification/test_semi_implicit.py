@@ -99,6 +99,44 @@ def test_uncapped_hydrostatic_column_stays_at_rest_at_1000x_the_explicit_step(pr
     assert abs((-wf["z_lo"][2] - wf["z_hi"][2]) / weight - 1) < balance_tol
 
 
+def _tiny_box_fixed_steps(nonlinear, **solver_options):
+    scene = load_scene("paper-box", ["grid.cells=[3,16,5]", "run.t_end=0.01",
+                                     "run.save_every=0.01", FIXED, "run.dt=1e-3",
+                                     f"run.nonlinear=\"{nonlinear}\"",
+                                     'diagnostics.trackers=["mass_drift"]'])
+    res = Simulation(scene, progress=False).run(solver_options=solver_options)
+    return res.state.data.copy(), res.info["solver"]["semi_implicit"]
+
+
+def test_auto_is_newton_while_no_newton_solve_is_dropped():
+    s_a, st_a = _tiny_box_fixed_steps("auto")
+    s_n, st_n = _tiny_box_fixed_steps("newton")
+    assert st_n["newton_dropped"] == 0 and st_n["newton_steps"] > 0
+    assert st_a["newton_waited"] == 0
+    assert (st_a["newton_steps"], st_a["picard_total"]) == (st_n["newton_steps"],
+                                                            st_n["picard_total"])
+    np.testing.assert_array_equal(s_a, s_n)
+
+
+def test_auto_backs_off_to_picard_while_newton_solves_are_dropped():
+    """A Newton GMRES budget of one restart cycle drops every Newton solve: auto then waits
+    1, 2, 4, ... attempts with Picard alone, so of n attempts (steps and failed tries) at
+    most log2(n) + 1 try Newton, and the steps are Picard's to picard_tol."""
+    budget = {"newton_gmres": 0, "newton_gmres_min": 1}
+    s_p, st_p = _tiny_box_fixed_steps("picard")
+    s_a, st_a = _tiny_box_fixed_steps("auto", **budget)
+    s_n, st_n = _tiny_box_fixed_steps("newton", **budget)
+    assert st_n["newton_dropped"] >= 10  # every step of plain Newton drops solves
+    attempts = len(st_a["history"])
+    tried = attempts - st_a["newton_waited"]
+    assert st_a["steps"] == 10 and st_a["newton_dropped"] >= tried
+    assert 2 <= tried <= math.log2(attempts) + 1, (tried, attempts)
+    assert st_a["newton_dropped"] < st_n["newton_dropped"]
+    # picard_tol 1e-3 of max |v| per step: the same steps to that tolerance
+    dv = float(np.abs(s_a[1:] - s_p[1:]).max())
+    assert dv < 1e-2 * float(np.abs(s_p[1:]).max()), dv
+
+
 @pytest.mark.parametrize("precond,nonlinear",
                          [(p, "newton") for p in sorted(PRECONDITIONERS)] + [("sgs", "picard")])
 def test_uncapped_powder_shear_transmits_p_sin_phi_at_1000x_the_explicit_step(precond,
