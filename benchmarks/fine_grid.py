@@ -13,8 +13,8 @@ time (s); ``FINE_GRID_NAME`` names the result files (default ``fine_grid``).
 ``FINE_GRID_RESUME=1`` continues the run stored there from its last state (a long run in
 pieces: stop one with Ctrl-C / SIGINT, the file keeps every stored state and each piece's
 wall time and solver counts as ``segments``, which the JSON reports with their sum).
-``FINE_GRID_NONLINEAR`` (``picard`` or ``newton``) sets ``run.nonlinear``, also for one
-piece of a resumed run.
+``FINE_GRID_NONLINEAR`` (``picard``, ``newton`` or ``auto``) sets ``run.nonlinear``, also
+for one piece of a resumed run.
 
 Progress (simulated time, wall time) is printed at every stored state. Reported: wall time of the run and, apart, the warm-up (numba compile + first steps on a
 tiny grid), steps, accepted step range, Picard and GMRES totals, rejected steps, steps
