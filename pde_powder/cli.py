@@ -79,6 +79,19 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+def _cmd_checkpoint(args) -> int:
+    from .io import OutputLayoutError, write_checkpoint
+    from .scene import SceneError
+
+    try:
+        t = write_checkpoint(args.file, args.out)
+    except OutputLayoutError as err:
+        raise SceneError(f"checkpoint: {err}") from err
+    print(f"{args.out}: the state at t = {t:.6g} s of {args.file}, to continue with "
+          f"'pde-powder run SCENE --out {args.out} --resume'")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``pde-powder``."""
     p = argparse.ArgumentParser(prog="pde-powder", description=__doc__,
@@ -107,6 +120,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "run.t_end (raise it with --set run.t_end=...), appending to the file")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)
+
+    c = sub.add_parser("checkpoint", help="copy a run's output file keeping only its last "
+                       "state (small, to keep and to continue with run --resume)")
+    c.add_argument("file", help="HDF5 file written by 'pde-powder run' (full states)")
+    c.add_argument("out", help="the checkpoint file to write")
+    c.set_defaults(func=_cmd_checkpoint)
 
     q = sub.add_parser("plot", help="draw the paper's figures from a stored run")
     q.add_argument("file", help="HDF5 file written by 'pde-powder run'")

@@ -2,8 +2,10 @@
 
 from .storage import (OutputLayoutError, PlaneData, PlaneOutput, StoredPlane, mark_output,
                       open_output, output_layout, package_versions, plane_output, read_output,
-                      read_planes, read_resume_point, stored_fields, ResumePoint)
+                      read_planes, read_resume_point, stored_fields, write_checkpoint,
+                      ResumePoint)
 
 __all__ = ["OutputLayoutError", "PlaneData", "PlaneOutput", "StoredPlane", "mark_output",
            "open_output", "output_layout", "package_versions", "plane_output", "read_output",
-           "read_planes", "read_resume_point", "ResumePoint", "stored_fields"]
+           "read_planes", "read_resume_point", "ResumePoint", "stored_fields",
+           "write_checkpoint"]

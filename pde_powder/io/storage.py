@@ -270,3 +270,37 @@ def mark_output(path: str | Path, meta: dict) -> None:
     with h5py.File(str(path), "a") as f:
         for key, value in meta.items():
             f.attrs[key] = json.dumps(value)
+
+
+def write_checkpoint(src: str | Path, dst: str | Path) -> float:
+    """Write ``dst``: a copy of the full-state output file ``src`` that keeps only its last
+    stored state (with every attribute: scene, versions, segments, stop reason), compressed,
+    so a long run can be kept small (e.g. in version control) and continued with ``resume``
+    from ``dst``; the dropped stored times (s) are recorded in the attribute
+    ``checkpoint`` with the source's path. Returns the checkpoint's time (s). Raises
+    OutputLayoutError for a file a run cannot continue from."""
+    point = read_resume_point(src)  # checks the layout, and that a state is stored
+    src, dst = Path(src), Path(dst)
+    if src.resolve() == dst.resolve():
+        raise OutputLayoutError(f"{dst}: the checkpoint must not overwrite its source")
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    with h5py.File(str(src), "r") as fin, h5py.File(str(dst), "w") as fout:
+        times = np.asarray(fin["times"])
+        shape = point.data.shape
+        # the datasets as py-pde's FileStorage makes them (growable along time, one chunk per
+        # state), so a resumed run appends to them; shuffle makes float64 compress better
+        fout.create_dataset("times", data=times[-1:], maxshape=(None,), chunks=(1,))
+        fout.create_dataset("data", data=point.data[None].astype(fin["data"].dtype),
+                            maxshape=(None, *shape), chunks=(1, *shape), compression="gzip",
+                            shuffle=True)
+        for key, value in fin.attrs.items():
+            fout.attrs[key] = value
+        if "data_length" in fout.attrs:
+            fout.attrs["data_length"] = json.dumps(1)
+        before = json.loads(fin.attrs["checkpoint"]) if "checkpoint" in fin.attrs else None
+        fout.attrs["checkpoint"] = json.dumps({
+            "source": str(src), "t_s": point.t,
+            "dropped_times_s": ([] if before is None else before["dropped_times_s"])
+            + [float(t) for t in times[:-1]],
+            "written": datetime.datetime.now(datetime.timezone.utc).isoformat()})
+    return point.t

@@ -124,6 +124,36 @@ def test_cli_resume(tmp_path, capsys):
     assert "--resume: needs the output file" in capsys.readouterr().err
 
 
+def test_checkpoint_keeps_the_last_state_and_resumes_as_the_full_file(tmp_path, capsys):
+    # a checkpoint (the last stored state and the attributes) continues the run exactly as
+    # the full output file does: same state, same segments, one stored state less history
+    fixed = ["run.adaptive=false", "run.dt=0.0025"]
+    full, ckpt = tmp_path / "a.h5", tmp_path / "ckpt.h5"
+    Simulation(_scene(0.03, *fixed), full, progress=False).run()
+    assert main(["checkpoint", str(full), str(ckpt)]) == 0
+    assert "t = 0.03 s" in capsys.readouterr().out
+    with h5py.File(full, "r") as a, h5py.File(ckpt, "r") as c:
+        np.testing.assert_array_equal(c["data"][0], a["data"][-1])
+        assert list(c["times"]) == [a["times"][-1]]
+        assert json.loads(c.attrs["segments"]) == json.loads(a.attrs["segments"])
+        assert json.loads(c.attrs["scene_toml"]) == json.loads(a.attrs["scene_toml"])
+        assert json.loads(c.attrs["checkpoint"])["dropped_times_s"] == pytest.approx(
+            [0.0, 0.01, 0.02])
+    res_c = Simulation(_scene(0.06, *fixed), ckpt, progress=False, resume=True).run()
+    res_a = Simulation(_scene(0.06, *fixed), full, progress=False, resume=True).run()
+    np.testing.assert_array_equal(res_c.state.data, res_a.state.data)
+    c, a = read_output(ckpt), read_output(full)
+    np.testing.assert_allclose(c.times, [0.03, 0.04, 0.05, 0.06], atol=1e-12)
+    np.testing.assert_array_equal(np.asarray(c.data), np.asarray(a.data)[3:])
+    assert [s["t_start"] for s in c.info["segments"]] == pytest.approx([0.0, 0.03])
+    c.close(), a.close()
+    # nothing to continue from, or the checkpoint over its source: a clear error
+    assert main(["checkpoint", str(tmp_path / "none.h5"), str(ckpt)]) == 2
+    assert "no such output file" in capsys.readouterr().err
+    assert main(["checkpoint", str(ckpt), str(ckpt)]) == 2
+    assert "must not overwrite its source" in capsys.readouterr().err
+
+
 def _interrupt_at(t_stop):
     def callback(state, t):
         if t >= t_stop - 1e-12:
