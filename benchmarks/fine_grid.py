@@ -11,8 +11,9 @@ in the environment override the grid (e.g. ``[28,224,51]``, the paper's 1 mm) an
 time (s); ``FINE_GRID_NAME`` names the result files (default ``fine_grid``).
 ``FINE_GRID_OUT`` stores the states (every T/16) in that HDF5 file, and with it
 ``FINE_GRID_RESUME=1`` continues the run stored there from its last state (a long run in
-pieces: stop one with Ctrl-C / SIGINT, the file keeps every stored state and each piece's
-wall time and solver counts as ``segments``, which the JSON reports with their sum).
+pieces: stop one with Ctrl-C / SIGINT, the file keeps every stored state, the state of the
+last accepted step, and each piece's wall time and solver counts as ``segments``, which the
+JSON reports with their sum).
 ``FINE_GRID_NONLINEAR`` (``picard``, ``newton`` or ``auto``) sets ``run.nonlinear``, also
 for one piece of a resumed run.
 
@@ -88,7 +89,9 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, grid=None, t_end=No
         print(f"  t = {t:.4f} s of {spec['t_end']:.4g} s after {time.perf_counter() - t_start:.1f} s "
               "wall", flush=True)
 
-    res = sim.run([CallbackTracker(progress, interrupts=min(T / 16, spec["t_end"]))])
+    # on the stored times' grid also after a resume from an interrupt between them
+    every = sim.interrupts(min(T / 16, spec["t_end"]))
+    res = sim.run([CallbackTracker(progress, interrupts=every)])
     st = res.info["solver"]["semi_implicit"]
     wf = res.trackers["wall_force"].values[-1]
     centre = tuple(n // 2 for n in sim.grid.shape)

@@ -26,8 +26,8 @@ from pde.trackers.interrupts import ConstantInterrupts
 from threadpoolctl import threadpool_limits
 
 from .diagnostics import TRACKERS, InstabilityGuard, SimulationUnstable, make_tracker
-from .io import (OutputLayoutError, mark_output, open_output, plane_output, read_resume_point,
-                 stored_fields)
+from .io import (OutputLayoutError, append_state, mark_output, open_output, plane_output,
+                 read_resume_point, stored_fields)
 from .model import PowderFlowPDE, initial_state, make_grid
 from .scene import Scene, SceneError, plane_cells, scene_to_dict, scene_to_toml
 from .scene.toml_io import scene_from_toml
@@ -273,6 +273,16 @@ class Simulation:
         every = self.scene.diagnostics.every or save / 10
         return save / max(1, math.ceil(save / every - 1e-9))
 
+    def interrupts(self, every: float, after_start: bool = False) -> ConstantInterrupts:
+        """Tracker times every ``every`` s on the grid ``k * every`` of the whole run (s),
+        from ``t_start`` on (``after_start``: the first after it). A run resumed from an
+        interrupted piece (which keeps its state at the interrupt, off that grid) thus
+        stores, tracks and lands its steps where the unbroken run does; pass it as the
+        ``interrupts`` of an extra tracker for the same."""
+        k = (math.floor(self.t_start / every + 1e-9) + 1 if after_start
+             else math.ceil(self.t_start / every - 1e-9))
+        return ConstantInterrupts(every, t_start=k * every)
+
     # ------------------------------------------------------------------
     def run(self, extra_trackers=(), solver_options: dict | None = None) -> RunResult:
         """Run to ``run.t_end``; raises SimulationUnstable (output kept) on blow-up.
@@ -286,7 +296,7 @@ class Simulation:
         """
         scene, run = self.scene, self.scene.run
         interval = self.tracker_interval()
-        trackers = {name: make_tracker(name, self.pde, interval)
+        trackers = {name: make_tracker(name, self.pde, self.interrupts(interval))
                     for name in scene.diagnostics.trackers}
         guard = trackers.get("instability_guard")
         ordered = ([guard] if guard else []) + [t for n, t in trackers.items()
@@ -299,15 +309,14 @@ class Simulation:
             transformation = (stored_fields(self.fields) if self.planes is None
                               else self.planes.transformation)
             # a resumed run does not store its first state again (the file has it)
-            every = (ConstantInterrupts(run.save_every, t_start=self.t_start + run.save_every)
-                     if resumed else run.save_every)
+            every = self.interrupts(run.save_every, after_start=resumed)
             ordered.append(storage.tracker(every, transformation=transformation))
         ordered.extend(extra_trackers)
         adaptive_semi = run.adaptive and self.stepper.name == "semi-implicit"
         if self.progress:
             # adaptive steps land on every tracker time: a finer progress bar would cap them
-            ordered.append(ProgressTracker(
-                interrupts=interval if adaptive_semi else max(run.t_end / 200, interval)))
+            ordered.append(ProgressTracker(interrupts=self.interrupts(
+                interval if adaptive_semi else max(run.t_end / 200, interval))))
 
         solver = make_solver(self.stepper, self.pde, backend=run.backend,
                              adaptive=run.adaptive, tolerance=run.tolerance,
@@ -449,10 +458,18 @@ class Simulation:
         before = self.resumed_from.segments if self.resumed_from is not None else []
         n = len(storage)
         t_stored = float(storage.times[n - 1]) if n else None
-        # t_end: how far the run computed (unknown after an interrupt inside a step);
-        # t_stored: the last stored state, where a resumed run starts
-        segment = {"t_start": self.t_start, "t_end": None if interrupted else info.get("t_final"),
-                   "t_stored": t_stored, "wall_time_s": wall}
+        # t_end: how far the run computed (unknown after an interrupt inside py-pde's own
+        # steppers); t_stored: the last stored state, where a resumed run starts
+        t_end = None if interrupted else info.get("t_final")
+        # the adaptive semi-implicit stepper hands over its last accepted state on an
+        # interrupt (Ctrl-C): it is stored too, so a resume loses none of the piece's work
+        last = getattr(controller.solver, "info", {}).get("interrupted_at") if interrupted else None
+        keep_last = (last is not None and failure is None
+                     and (t_stored is None or last["t"] > t_stored + 1e-12 * max(1.0, last["t"])))
+        if keep_last:
+            t_end = t_stored = last["t"]
+        segment = {"t_start": self.t_start, "t_end": t_end, "t_stored": t_stored,
+                   "wall_time_s": wall}
         counts = getattr(controller.solver, "info", {}).get("semi_implicit", {})
         segment.update({k: counts[k] for k in ("steps", "rejected", "picard_total",
                                                "newton_steps", "gmres_total", "dt_next")
@@ -473,6 +490,13 @@ class Simulation:
         # which an exception through its loop skips
         storage.end_writing()
         storage.close()
+        if keep_last:
+            state = self.state0.copy()
+            state.data[...] = last["data"]
+            transform = (stored_fields(self.fields) if self.planes is None
+                         else self.planes.transformation)
+            stored = state if transform is None else transform(state, last["t"])
+            append_state(self.output, stored.data, last["t"])
         mark_output(self.output, meta)
 
 

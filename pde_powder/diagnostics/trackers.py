@@ -28,7 +28,8 @@ class DiagnosticTracker(TrackerBase):
 
     Args:
         model: the :class:`~pde_powder.model.PowderFlowPDE` being solved
-        interval (float): tracking interval in s of simulated time
+        interval (float): tracking interval in s of simulated time (or py-pde
+            interrupts, e.g. :meth:`Simulation.interrupts`, to fix where they fall)
         verbose (bool): log each value at INFO level
     """
 

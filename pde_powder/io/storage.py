@@ -272,6 +272,18 @@ def mark_output(path: str | Path, meta: dict) -> None:
             f.attrs[key] = json.dumps(value)
 
 
+def append_state(path: str | Path, data: np.ndarray, t: float) -> None:
+    """Append one stored state (``data`` as the file stores it, at time ``t`` in s) to a
+    closed output file: the state of a run interrupted between its stored times."""
+    with h5py.File(str(path), "a") as f:
+        n = f["times"].shape[0]
+        for name, value in (("times", t), ("data", data)):
+            f[name].resize(n + 1, axis=0)
+            f[name][n] = value
+        if "data_length" in f.attrs:
+            f.attrs["data_length"] = json.dumps(n + 1)
+
+
 def write_checkpoint(src: str | Path, dst: str | Path) -> float:
     """Write ``dst``: a copy of the full-state output file ``src`` that keeps only its last
     stored state (with every attribute: scene, versions, segments, stop reason), compressed,

@@ -475,59 +475,77 @@ class SemiImplicitSolver(SolverBase):
 
         def adaptive_stepper(state_data: np.ndarray, t_start: float, t_end: float) -> float:
             """Advance from t_start to exactly t_end with controlled steps (see
-            :meth:`step_size_control`)."""
+            :meth:`step_size_control`). On Ctrl-C the last accepted state and its time go
+            to ``info["interrupted_at"]`` (the run stores them) before the interrupt
+            goes on."""
             t = t_start
             in_a_row = 0
-            while t < t_end - 1e-12 * max(1.0, abs(t_end)):
-                t_b = next_break(t, t_end)
-                h = min(ctl["dt"], dt_max, t_b - t)
-                if 0.0 < t_b - (t + h) < 0.2 * h:
-                    # no sliver before a breakpoint: two equal steps, each shorter than the
-                    # proposal (stretching this one to the breakpoint would retry a step
-                    # the control just rejected, forever)
-                    h = 0.5 * (t_b - t)
-                backup = state_data.copy()
-                try:
-                    # a failed Picard or GMRES solve is a rejected step here (shrunk by the
-                    # controller), not a recursive halving: that would redo up to 2^4
-                    # sub-steps of failing iterations right after a wall switch
-                    advance.sub_step(state_data, t, h, False,
-                                     ctl["rate_prev"] if self.extrapolate else None)
-                    accept, h_new, err = self.step_size_control(backup, state_data, h, ctl,
-                                                                inv_dx, eps_max)
-                except ConvergenceError:
-                    stats["retries"] += 1
-                    accept, h_new, err = False, 0.25 * h, math.inf
-                if not accept:
-                    stats["rejected"] += 1
-                    in_a_row += 1
+            stepping = False  # state_data is in the middle of a step from backup
+            try:
+                while t < t_end - 1e-12 * max(1.0, abs(t_end)):
+                    t_b = next_break(t, t_end)
+                    h = min(ctl["dt"], dt_max, t_b - t)
+                    if 0.0 < t_b - (t + h) < 0.2 * h:
+                        # no sliver before a breakpoint: two equal steps, each shorter than
+                        # the proposal (stretching this one to the breakpoint would retry a
+                        # step the control just rejected, forever)
+                        h = 0.5 * (t_b - t)
+                    backup = state_data.copy()
+                    stepping = True
+                    try:
+                        # a failed Picard or GMRES solve is a rejected step here (shrunk by
+                        # the controller), not a recursive halving: that would redo up to
+                        # 2^4 sub-steps of failing iterations right after a wall switch
+                        advance.sub_step(state_data, t, h, False,
+                                         ctl["rate_prev"] if self.extrapolate else None)
+                        accept, h_new, err = self.step_size_control(backup, state_data, h, ctl,
+                                                                    inv_dx, eps_max)
+                    except ConvergenceError:
+                        stats["retries"] += 1
+                        accept, h_new, err = False, 0.25 * h, math.inf
+                    if not accept:
+                        stats["rejected"] += 1
+                        in_a_row += 1
+                        state_data[...] = backup
+                        stepping = False
+                        if in_a_row > MAX_REJECTIONS_IN_A_ROW:
+                            raise ConvergenceError(
+                                f"semi-implicit: {in_a_row} steps in a row rejected at "
+                                f"t = {t:.6g} s (last step {h:.3g} s, error estimate "
+                                f"{err:.3g}); the step control is stuck")
+                        if h_new < dt_min:
+                            raise ConvergenceError(
+                                f"semi-implicit: step {h_new:.3g} s below run.dt_min at "
+                                f"t = {t:.6g} s (error estimate {err:.3g}); the flow changes "
+                                "faster than the controller can follow")
+                        ctl["dt"] = h_new
+                        continue
+                    # one statement: CPython checks for signals only at calls and jumps,
+                    # so an interrupt sees either the old time and the backup or both new
+                    t, stepping = t + h, False
+                    in_a_row = 0
+                    stats["steps"] += 1
+                    stats["dt_min_used"] = min(stats["dt_min_used"], h)
+                    stats["dt_max_used"] = max(stats["dt_max_used"], h)
+                    stats["dt_last"] = h
+                    ctl["dt"] = max(h_new, dt_min)
+                    if on_break(t):
+                        ctl["rate_prev"] = None  # the walls jump here: no history across it
+                        # and they start impulsively, as at t = 0: restart from the first step
+                        ctl["dt"] = min(ctl["dt"], restart_dt)
+                    state_data, self.info["post_step_data"] = post_step_hook(
+                        state_data, t, self.info["post_step_data"])
+                    self.info["steps"] += 1
+            except (KeyboardInterrupt, SystemError) as exc:
+                # Ctrl-C inside a numba call surfaces as a SystemError caused by it
+                if isinstance(exc, SystemError) and not isinstance(
+                        exc.__cause__ or exc.__context__, KeyboardInterrupt):
+                    raise
+                if stepping:
                     state_data[...] = backup
-                    if in_a_row > MAX_REJECTIONS_IN_A_ROW:
-                        raise ConvergenceError(
-                            f"semi-implicit: {in_a_row} steps in a row rejected at t = {t:.6g} s "
-                            f"(last step {h:.3g} s, error estimate {err:.3g}); the step control "
-                            "is stuck")
-                    if h_new < dt_min:
-                        raise ConvergenceError(
-                            f"semi-implicit: step {h_new:.3g} s below run.dt_min at "
-                            f"t = {t:.6g} s (error estimate {err:.3g}); the flow changes "
-                            "faster than the controller can follow")
-                    ctl["dt"] = h_new
-                    continue
-                t += h
-                in_a_row = 0
-                stats["steps"] += 1
-                stats["dt_min_used"] = min(stats["dt_min_used"], h)
-                stats["dt_max_used"] = max(stats["dt_max_used"], h)
-                stats["dt_last"] = h
-                ctl["dt"] = max(h_new, dt_min)
-                if on_break(t):
-                    ctl["rate_prev"] = None  # the walls jump here: no history across it
-                    # and they start impulsively, as at t = 0: restart from the first step
-                    ctl["dt"] = min(ctl["dt"], restart_dt)
-                state_data, self.info["post_step_data"] = post_step_hook(
-                    state_data, t, self.info["post_step_data"])
-                self.info["steps"] += 1
+                self.info["interrupted_at"] = {"t": t, "data": state_data.copy()}
+                stats["dt_next"] = ctl["dt"]
+                raise
             # info["dt"] keeps the first step: py-pde derives its tracker tolerance (half of
             # it) from this value, and our steps land exactly on the tracker times
             stats["dt_next"] = ctl["dt"]

@@ -199,3 +199,64 @@ def test_interrupted_run_keeps_its_output_and_resumes(tmp_path, monkeypatch, whe
     assert st.info["successful"] and len(st.info["segments"]) == 2
     st.close()
     assert np.all(np.isfinite(res.state.data))
+
+
+def _interrupting(real, armed, after, how):
+    """``real`` that raises Ctrl-C as ``how`` says on its ``after``-th call once armed."""
+    calls = []
+
+    def wrapped(*args, **kwargs):
+        if armed:
+            calls.append(1)
+        if len(calls) == after:
+            if how != "SystemError from a numba call":
+                raise KeyboardInterrupt
+            try:
+                raise KeyboardInterrupt
+            except KeyboardInterrupt as exc:
+                raise SystemError("returned a result with an exception set") from exc
+        return real(*args, **kwargs)
+
+    return wrapped
+
+
+@pytest.mark.parametrize("how", ["KeyboardInterrupt", "SystemError from a numba call",
+                                 "in the step control"])
+def test_interrupt_between_stored_times_keeps_the_last_accepted_state(tmp_path, monkeypatch,
+                                                                      how):
+    # Ctrl-C in the middle of a step, between stored times: the file gets the last accepted
+    # state at its time, so a resume loses none of the piece, and it stores on the grid.
+    # In the step control the step's new state is already in the state array: it must not
+    # be kept (the step is not accepted yet)
+    from pde_powder.stepping import krylov
+    from pde_powder.stepping.semi_implicit import SemiImplicitSolver
+    armed = []  # some steps after the state at 0.02 s is stored
+    if how == "in the step control":
+        monkeypatch.setattr(SemiImplicitSolver, "step_size_control", _interrupting(
+            SemiImplicitSolver.step_size_control, armed, 3, how))
+    else:
+        monkeypatch.setattr(krylov, "gmres", _interrupting(krylov.gmres, armed, 20, how))
+    out = tmp_path / "a.h5"
+    with pytest.raises(RunInterrupted):
+        Simulation(_scene(0.05), out, progress=False).run([CallbackTracker(
+            lambda state, t: armed.append(t) if t >= 0.02 - 1e-12 else None, interrupts=0.01)])
+    monkeypatch.undo()
+    st = read_output(out)
+    times = np.asarray(st.times)
+    t_i, kept = float(times[-1]), np.array(st.data[-1])
+    (seg,) = st.info["segments"]
+    st.close()
+    assert 0 < t_i < 0.05 and abs(t_i / 0.01 - round(t_i / 0.01)) > 1e-6  # off the grid
+    assert seg["t_stored"] == seg["t_end"] == pytest.approx(t_i, abs=0)
+    # the kept state is the accepted state at t_i, not a half-done step: a run told to end
+    # at t_i takes the same steps (the last one clipped to t_i by rounding at most)
+    to_t_i = Simulation(_scene(t_i), None, progress=False).run()
+    np.testing.assert_allclose(kept, to_t_i.state.data, rtol=0, atol=1e-10)
+    res = Simulation(_scene(0.05), out, progress=False, resume=True).run()
+    st = read_output(out)
+    grid = [t for t in np.arange(6) * 0.01 if abs(t - t_i) > 1e-12]
+    np.testing.assert_allclose(np.sort(np.r_[grid, t_i]), st.times, atol=1e-12)
+    assert st.info["successful"] and len(st.info["segments"]) == 2
+    st.close()
+    # mass conserved across the interrupt
+    assert res.state.data[0].sum() == pytest.approx(to_t_i.state.data[0].sum(), rel=1e-13)
