@@ -306,8 +306,7 @@ class Simulation:
         if self.output is not None:
             storage = open_output(self.output, scene_to_toml(scene), fields=self.fields,
                                   planes=self.planes, append=resumed)
-            transformation = (stored_fields(self.fields) if self.planes is None
-                              else self.planes.transformation)
+            transformation = self._stored_transformation()
             # a resumed run does not store its first state again (the file has it)
             every = self.interrupts(run.save_every, after_start=resumed)
             ordered.append(storage.tracker(every, transformation=transformation))
@@ -453,6 +452,11 @@ class Simulation:
                          f"{', '.join(p['labels'])}")
         return lines
 
+    def _stored_transformation(self):
+        """The py-pde storage transformation of what the file stores (None: the state)."""
+        return (stored_fields(self.fields) if self.planes is None
+                else self.planes.transformation)
+
     def _finish_output(self, storage, controller, failure, wall, interrupted=False) -> None:
         info = controller.info
         before = self.resumed_from.segments if self.resumed_from is not None else []
@@ -493,8 +497,7 @@ class Simulation:
         if keep_last:
             state = self.state0.copy()
             state.data[...] = last["data"]
-            transform = (stored_fields(self.fields) if self.planes is None
-                         else self.planes.transformation)
+            transform = self._stored_transformation()
             stored = state if transform is None else transform(state, last["t"])
             append_state(self.output, stored.data, last["t"])
         mark_output(self.output, meta)
