@@ -32,6 +32,7 @@ from .model import PowderFlowPDE, initial_state, make_grid
 from .scene import Scene, SceneError, plane_cells, scene_to_dict, scene_to_toml
 from .scene.toml_io import scene_from_toml
 from .stepping import choose_dt, make_solver, resolve_stepper
+from .stepping.semi_implicit import is_interrupt
 
 
 PARALLEL_MIN_CELLS = 20_000
@@ -355,8 +356,7 @@ class Simulation:
             # the semi-implicit stepper gave up (Picard/GMRES/step control): an unstable run
             solver_failure = f"the stepper failed to converge: {exc}"
         except SystemError as exc:
-            # Ctrl-C inside a numba call surfaces as a SystemError caused by the interrupt
-            if not isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
+            if not is_interrupt(exc):
                 raise
             interrupted = True
         except KeyboardInterrupt:

@@ -74,6 +74,14 @@ def _anderson_update(x, g_x, resid, xs, fs, depth):
     return (g_x.ravel() - (dX + dF) @ gamma).reshape(x.shape)
 
 
+def is_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` is Ctrl-C: a KeyboardInterrupt, or the SystemError a numba call
+    raises when the interrupt arrives inside it."""
+    return isinstance(exc, KeyboardInterrupt) or (
+        isinstance(exc, SystemError)
+        and isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt))
+
+
 class SemiImplicitSolver(SolverBase):
     """Implicit viscous stress, explicit or implicit pressure, explicit advection (see the
     module docstring).
@@ -537,9 +545,7 @@ class SemiImplicitSolver(SolverBase):
                         state_data, t, self.info["post_step_data"])
                     self.info["steps"] += 1
             except (KeyboardInterrupt, SystemError) as exc:
-                # Ctrl-C inside a numba call surfaces as a SystemError caused by it
-                if isinstance(exc, SystemError) and not isinstance(
-                        exc.__cause__ or exc.__context__, KeyboardInterrupt):
+                if not is_interrupt(exc):
                     raise
                 if stepping:
                     state_data[...] = backup
