@@ -118,24 +118,29 @@ def _viscous_flux(a, flat, shape, inv_dx, visc, flux, tens):
     nf0, nf1, nf2 = visc.shape[1], visc.shape[2], visc.shape[3]
     ra, r1, r2 = 1 + a, 1 + b1, 1 + b2
     n_a1_slot, n_a2_slot, n_12_slot = _sym_index(a, b1), _sym_index(a, b2), _sym_index(b1, b2)
+    # 1D rows for the contiguous inner loop: with the 2D/4D indexing of a runtime axis the
+    # loop was not vectorised and took 2.5-3x longer (same arithmetic, same result)
+    va, v1, v2 = flat[ra], flat[r1], flat[r2]
     for i in numba.prange(nf0):
         for j in range(nf1):
             base = (i + o0) * st0 + (j + o1) * st1 + o2
+            mu_row, kap_row = visc[0, i, j], visc[1, i, j]
+            out_a, out_1, out_2 = flux[a, i, j], flux[b1, i, j], flux[b2, i, j]
+            if tens is not None:
+                n_aa_row, n_11_row, n_22_row = tens[a, i, j], tens[b1, i, j], tens[b2, i, j]
+                n_a1_row, n_a2_row = tens[n_a1_slot, i, j], tens[n_a2_slot, i, j]
+                n_12_row = tens[n_12_slot, i, j]
             for k in range(nf2):
                 L = base + k
                 R = L + sa
-                dn_a = (flat[ra, R] - flat[ra, L]) * ia
-                dn_1 = (flat[r1, R] - flat[r1, L]) * ia
-                dn_2 = (flat[r2, R] - flat[r2, L]) * ia
+                dn_a = (va[R] - va[L]) * ia
+                dn_1 = (v1[R] - v1[L]) * ia
+                dn_2 = (v2[R] - v2[L]) * ia
                 # d v_a / d x_b1, d v_b1 / d x_b1, d v_a / d x_b2, d v_b2 / d x_b2
-                ta_1 = 0.25 * i1 * (flat[ra, L + s1] - flat[ra, L - s1]
-                                    + flat[ra, R + s1] - flat[ra, R - s1])
-                t1_1 = 0.25 * i1 * (flat[r1, L + s1] - flat[r1, L - s1]
-                                    + flat[r1, R + s1] - flat[r1, R - s1])
-                ta_2 = 0.25 * i2 * (flat[ra, L + s2] - flat[ra, L - s2]
-                                    + flat[ra, R + s2] - flat[ra, R - s2])
-                t2_2 = 0.25 * i2 * (flat[r2, L + s2] - flat[r2, L - s2]
-                                    + flat[r2, R + s2] - flat[r2, R - s2])
+                ta_1 = 0.25 * i1 * (va[L + s1] - va[L - s1] + va[R + s1] - va[R - s1])
+                t1_1 = 0.25 * i1 * (v1[L + s1] - v1[L - s1] + v1[R + s1] - v1[R - s1])
+                ta_2 = 0.25 * i2 * (va[L + s2] - va[L - s2] + va[R + s2] - va[R - s2])
+                t2_2 = 0.25 * i2 * (v2[L + s2] - v2[L - s2] + v2[R + s2] - v2[R - s2])
                 # div v = grad[0, 0] + grad[1, 1] + grad[2, 2], in axis order
                 if a == 0:
                     divv = dn_a + t1_1 + t2_2
@@ -143,30 +148,28 @@ def _viscous_flux(a, flat, shape, inv_dx, visc, flux, tens):
                     divv = t1_1 + dn_a + t2_2
                 else:
                     divv = t1_1 + t2_2 + dn_a
-                mu = visc[0, i, j, k]
-                lam = visc[1, i, j, k] - 2.0 / 3.0 * mu
+                mu = mu_row[k]
+                lam = kap_row[k] - 2.0 / 3.0 * mu
                 f_a = -mu * (dn_a + dn_a) - lam * divv
                 f_1 = -mu * (ta_1 + dn_1)
                 f_2 = -mu * (ta_2 + dn_2)
                 if tens is not None:
                     # d v_b1 / d x_b2 and d v_b2 / d x_b1, then N : g
-                    t1_2 = 0.25 * i2 * (flat[r1, L + s2] - flat[r1, L - s2]
-                                        + flat[r1, R + s2] - flat[r1, R - s2])
-                    t2_1 = 0.25 * i1 * (flat[r2, L + s1] - flat[r2, L - s1]
-                                        + flat[r2, R + s1] - flat[r2, R - s1])
-                    n_a1 = tens[n_a1_slot, i, j, k]
-                    n_a2 = tens[n_a2_slot, i, j, k]
-                    n_aa = tens[a, i, j, k]
-                    ng = (n_aa * dn_a + tens[b1, i, j, k] * t1_1 + tens[b2, i, j, k] * t2_2
+                    t1_2 = 0.25 * i2 * (v1[L + s2] - v1[L - s2] + v1[R + s2] - v1[R - s2])
+                    t2_1 = 0.25 * i1 * (v2[L + s1] - v2[L - s1] + v2[R + s1] - v2[R - s1])
+                    n_a1 = n_a1_row[k]
+                    n_a2 = n_a2_row[k]
+                    n_aa = n_aa_row[k]
+                    ng = (n_aa * dn_a + n_11_row[k] * t1_1 + n_22_row[k] * t2_2
                           + n_a1 * (ta_1 + dn_1) + n_a2 * (ta_2 + dn_2)
-                          + tens[n_12_slot, i, j, k] * (t1_2 + t2_1))
-                    kn = visc[1, i, j, k] * ng
+                          + n_12_row[k] * (t1_2 + t2_1))
+                    kn = kap_row[k] * ng
                     f_a += kn * n_aa
                     f_1 += kn * n_a1
                     f_2 += kn * n_a2
-                flux[a, i, j, k] = f_a
-                flux[b1, i, j, k] = f_1
-                flux[b2, i, j, k] = f_2
+                out_a[k] = f_a
+                out_1[k] = f_1
+                out_2[k] = f_2
 
 
 @numba.njit(cache=True)
@@ -203,8 +206,7 @@ def _force_into(v, t, dx, bc_kind, bc_par, vx, vy, vz, pad, fx, fy, fz, eps, sca
     for c in range(3):
         for i in numba.prange(n0):
             for j in range(n1):
-                for k in range(n2):
-                    pad[1 + c, i + 1, j + 1, k + 1] = v[c, i, j, k]
+                pad[1 + c, i + 1, j + 1, 1:n2 + 1] = v[c, i, j]
     fill_ghosts(pad, t, bc_kind, bc_par)
     flat = pad.reshape((4, -1))
     inv_dx = 1.0 / dx
@@ -212,17 +214,23 @@ def _force_into(v, t, dx, bc_kind, bc_par, vx, vy, vz, pad, fx, fy, fz, eps, sca
     _viscous_flux(0, flat, shape, inv_dx, vx, fx, tx)
     _viscous_flux(1, flat, shape, inv_dx, vy, fy, ty)
     _viscous_flux(2, flat, shape, inv_dx, vz, fz, tz)
+    i0, i1, i2 = inv_dx[0], inv_dx[1], inv_dx[2]
     for i in numba.prange(n0):
         for c in range(3):
             for j in range(n1):
-                for k in range(n2):
-                    f = -((fx[c, i + 1, j, k] - fx[c, i, j, k]) * inv_dx[0]
-                          + (fy[c, i, j + 1, k] - fy[c, i, j, k]) * inv_dx[1]
-                          + (fz[c, i, j, k + 1] - fz[c, i, j, k]) * inv_dx[2])
-                    if implicit:
-                        out[c, i, j, k] = eps[i, j, k] * v[c, i, j, k] - scale * f
-                    else:
-                        out[c, i, j, k] = f
+                # 1D rows, as in _viscous_flux, so that the loop over k is vectorised
+                x_lo, x_hi, y_lo, y_hi = fx[c, i, j], fx[c, i + 1, j], fy[c, i, j], fy[c, i, j + 1]
+                z_row, v_row, o_row = fz[c, i, j], v[c, i, j], out[c, i, j]
+                if implicit:
+                    e_row = eps[i, j]
+                    for k in range(n2):
+                        f = -((x_hi[k] - x_lo[k]) * i0 + (y_hi[k] - y_lo[k]) * i1
+                              + (z_row[k + 1] - z_row[k]) * i2)
+                        o_row[k] = e_row[k] * v_row[k] - scale * f
+                else:
+                    for k in range(n2):
+                        o_row[k] = -((x_hi[k] - x_lo[k]) * i0 + (y_hi[k] - y_lo[k]) * i1
+                                     + (z_row[k + 1] - z_row[k]) * i2)
     return out
 
 

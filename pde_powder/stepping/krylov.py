@@ -48,10 +48,14 @@ def basis_dots(basis, m, w, out):
     partial = np.zeros((_BLOCKS, m))
     for blk in numba.prange(_BLOCKS):
         lo, hi = _block(blk, n)
+        w_blk = w[lo:hi]
         for k in range(m):
+            # a 1D slice per basis vector: indexing basis[k, i] in the loop kept it from
+            # being vectorised (5x slower on the 1 mm grid, session 9)
+            b_blk = basis[k, lo:hi]
             s = 0.0
-            for i in range(lo, hi):
-                s += basis[k, i] * w[i]
+            for i in range(hi - lo):
+                s += b_blk[i] * w_blk[i]
             partial[blk, k] = s
     for k in range(m):
         s = 0.0
@@ -72,13 +76,15 @@ def subtract_projection(basis, m, h, w):
     partial = np.zeros(_BLOCKS)
     for blk in numba.prange(_BLOCKS):
         lo, hi = _block(blk, n)
+        w_blk = w[lo:hi]
         for k in range(m):
             hk = h[k]
-            for i in range(lo, hi):
-                w[i] -= hk * basis[k, i]
+            b_blk = basis[k, lo:hi]  # 1D slices, as in basis_dots
+            for i in range(hi - lo):
+                w_blk[i] -= hk * b_blk[i]
         s = 0.0
-        for i in range(lo, hi):
-            s += w[i] * w[i]
+        for i in range(hi - lo):
+            s += w_blk[i] * w_blk[i]
         partial[blk] = s
     return partial.sum()
 
@@ -115,10 +121,12 @@ def add_combination(basis, m, y, x):
     n = x.size
     for blk in numba.prange(_BLOCKS):
         lo, hi = _block(blk, n)
+        x_blk = x[lo:hi]
         for k in range(m):
             yk = y[k]
-            for i in range(lo, hi):
-                x[i] += yk * basis[k, i]
+            b_blk = basis[k, lo:hi]  # 1D slices, as in basis_dots
+            for i in range(hi - lo):
+                x_blk[i] += yk * b_blk[i]
 
 
 def add_combination_numpy(basis, m, y, x):
