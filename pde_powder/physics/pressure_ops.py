@@ -124,53 +124,61 @@ def grad_div_apply(v, eps, k, dx, periodic, q, out, subtract=False):
         dx: cell sizes (m)
         periodic: (3,) booleans, axis periodic or not
     """
-    n = eps.shape
-    for i_ in numba.prange(n[0]):
+    n0, n1, n2 = eps.shape
+    dx0, dx1, dx2 = dx[0], dx[1], dx[2]
+    # row by row along z, the x and y neighbours as whole rows, so that the inner loop
+    # over the contiguous axis is simple enough to vectorise (about 1.5x faster on the
+    # 1 mm grid than per-cell neighbour lookups, session 9); same arithmetic per cell
+    for i_ in numba.prange(n0):
         i = np.int64(i_)
-        for j in range(n[1]):
-            for m in range(n[2]):
+        ilo, ihi = _neighbours(i, n0, periodic[0])
+        for j in range(n1):
+            jlo, jhi = _neighbours(j, n1, periodic[1])
+            e, vx, vy, vz, kr, qr = eps[i, j], v[0, i, j], v[1, i, j], v[2, i, j], k[i, j], q[i, j]
+            # the neighbour rows (the cell's own row where there is none; then unread)
+            e_xh, v_xh = eps[max(ihi, 0), j], v[0, max(ihi, 0), j]
+            e_xl, v_xl = eps[max(ilo, 0), j], v[0, max(ilo, 0), j]
+            e_yh, v_yh = eps[i, max(jhi, 0)], v[1, i, max(jhi, 0)]
+            e_yl, v_yl = eps[i, max(jlo, 0)], v[1, i, max(jlo, 0)]
+            for m in range(n2):
+                flux_hi = 0.25 * (e[m] + e_xh[m]) * (vx[m] + v_xh[m]) if ihi >= 0 else 0.0
+                flux_lo = 0.25 * (e[m] + e_xl[m]) * (vx[m] + v_xl[m]) if ilo >= 0 else 0.0
                 div = 0.0
-                for a in range(3):
-                    lo, hi = _neighbours(i if a == 0 else (j if a == 1 else m), n[a], periodic[a])
-                    flux_hi = 0.0
-                    flux_lo = 0.0
-                    if a == 0:
-                        if hi >= 0:
-                            flux_hi = 0.25 * (eps[i, j, m] + eps[hi, j, m]) * (v[0, i, j, m] + v[0, hi, j, m])
-                        if lo >= 0:
-                            flux_lo = 0.25 * (eps[i, j, m] + eps[lo, j, m]) * (v[0, i, j, m] + v[0, lo, j, m])
-                    elif a == 1:
-                        if hi >= 0:
-                            flux_hi = 0.25 * (eps[i, j, m] + eps[i, hi, m]) * (v[1, i, j, m] + v[1, i, hi, m])
-                        if lo >= 0:
-                            flux_lo = 0.25 * (eps[i, j, m] + eps[i, lo, m]) * (v[1, i, j, m] + v[1, i, lo, m])
-                    else:
-                        if hi >= 0:
-                            flux_hi = 0.25 * (eps[i, j, m] + eps[i, j, hi]) * (v[2, i, j, m] + v[2, i, j, hi])
-                        if lo >= 0:
-                            flux_lo = 0.25 * (eps[i, j, m] + eps[i, j, lo]) * (v[2, i, j, m] + v[2, i, j, lo])
-                    div += (flux_hi - flux_lo) / dx[a]
-                q[i, j, m] = k[i, j, m] * div
-    for i_ in numba.prange(n[0]):
+                div += (flux_hi - flux_lo) / dx0
+                flux_hi = 0.25 * (e[m] + e_yh[m]) * (vy[m] + v_yh[m]) if jhi >= 0 else 0.0
+                flux_lo = 0.25 * (e[m] + e_yl[m]) * (vy[m] + v_yl[m]) if jlo >= 0 else 0.0
+                div += (flux_hi - flux_lo) / dx1
+                mlo, mhi = _neighbours(m, n2, periodic[2])
+                flux_hi = 0.25 * (e[m] + e[mhi]) * (vz[m] + vz[mhi]) if mhi >= 0 else 0.0
+                flux_lo = 0.25 * (e[m] + e[mlo]) * (vz[m] + vz[mlo]) if mlo >= 0 else 0.0
+                div += (flux_hi - flux_lo) / dx2
+                qr[m] = kr[m] * div
+    for i_ in numba.prange(n0):
         i = np.int64(i_)
-        for j in range(n[1]):
-            for m in range(n[2]):
-                for a in range(3):
-                    lo, hi = _neighbours(i if a == 0 else (j if a == 1 else m), n[a], periodic[a])
-                    if a == 0:
-                        q_hi = q[hi, j, m] if hi >= 0 else q[i, j, m]
-                        q_lo = q[lo, j, m] if lo >= 0 else q[i, j, m]
-                    elif a == 1:
-                        q_hi = q[i, hi, m] if hi >= 0 else q[i, j, m]
-                        q_lo = q[i, lo, m] if lo >= 0 else q[i, j, m]
-                    else:
-                        q_hi = q[i, j, hi] if hi >= 0 else q[i, j, m]
-                        q_lo = q[i, j, lo] if lo >= 0 else q[i, j, m]
-                    g = 0.5 * (q_hi - q_lo) / dx[a]
-                    if subtract:
-                        out[a, i, j, m] -= g
-                    else:
-                        out[a, i, j, m] = g
+        ilo, ihi = _neighbours(i, n0, periodic[0])
+        for j in range(n1):
+            jlo, jhi = _neighbours(j, n1, periodic[1])
+            qr = q[i, j]
+            q_xh = q[ihi, j] if ihi >= 0 else qr
+            q_xl = q[ilo, j] if ilo >= 0 else qr
+            q_yh = q[i, jhi] if jhi >= 0 else qr
+            q_yl = q[i, jlo] if jlo >= 0 else qr
+            ox, oy, oz = out[0, i, j], out[1, i, j], out[2, i, j]
+            for m in range(n2):
+                gx = 0.5 * (q_xh[m] - q_xl[m]) / dx0
+                gy = 0.5 * (q_yh[m] - q_yl[m]) / dx1
+                mlo, mhi = _neighbours(m, n2, periodic[2])
+                q_hi = qr[mhi] if mhi >= 0 else qr[m]
+                q_lo = qr[mlo] if mlo >= 0 else qr[m]
+                gz = 0.5 * (q_hi - q_lo) / dx2
+                if subtract:
+                    ox[m] -= gx
+                    oy[m] -= gy
+                    oz[m] -= gz
+                else:
+                    ox[m] = gx
+                    oy[m] = gy
+                    oz[m] = gz
     return out
 
 
