@@ -51,6 +51,10 @@ from .preconditioners import make_preconditioner
 MAX_REJECTIONS_IN_A_ROW = 60
 
 
+#: cut-off of the Anderson least squares on the Gram matrix's singular values (relative)
+ANDERSON_RCOND = 1e-14
+
+
 def _anderson_update(x, g_x, resid, xs, fs, depth):
     """Next Picard iterate with Anderson acceleration (type II) of depth ``depth``.
 
@@ -68,10 +72,20 @@ def _anderson_update(x, g_x, resid, xs, fs, depth):
         fs.pop(0)
     if len(xs) < 2:
         return g_x
-    dF = np.stack([fs[i + 1] - fs[i] for i in range(len(fs) - 1)], axis=1)
-    dX = np.stack([xs[i + 1] - xs[i] for i in range(len(xs) - 1)], axis=1)
-    gamma, *_ = np.linalg.lstsq(dF, resid.ravel(), rcond=None)
-    return (g_x.ravel() - (dX + dF) @ gamma).reshape(x.shape)
+    k, n = len(xs) - 1, xs[0].size
+    dF, dX = np.empty((k, n)), np.empty((k, n))  # rows: contiguous for BLAS
+    for i in range(k):
+        np.subtract(fs[i + 1], fs[i], out=dF[i])
+        np.subtract(xs[i + 1], xs[i], out=dX[i])
+    # least squares min |dF^T gamma - r| by its k x k normal equations: the tall SVD
+    # solve (np.linalg.lstsq on the n x k matrix) with its copies was 3x dearer and about
+    # 10 % of a Picard phase on the 1 mm grid (session 9). The normal equations square
+    # the condition number, so directions whose singular value is below 1e-7 of the
+    # largest (1e-14 on the squares, near the rounding of the Gram matrix) are dropped.
+    gamma = np.linalg.lstsq(dF @ dF.T, dF @ resid.ravel(), rcond=ANDERSON_RCOND)[0]
+    out = g_x.ravel() - dF.T @ gamma
+    out -= dX.T @ gamma
+    return out.reshape(x.shape)
 
 
 def is_interrupt(exc: BaseException) -> bool:

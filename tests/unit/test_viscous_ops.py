@@ -67,6 +67,33 @@ def test_anderson_update_solves_a_linear_fixed_point_exactly():
     assert np.abs(y - exact).max() > 1e-2  # plain Picard is far from it
 
 
+def test_anderson_update_equals_the_tall_least_squares_and_survives_collinear_history():
+    """The normal-equation solve equals the direct least squares of type-II Anderson
+    (np.linalg.lstsq on the n x k difference matrix) on a well-conditioned history, and a
+    history with two equal residual differences (a singular Gram matrix) still gives a
+    finite update that the direct solve's minimum-norm answer agrees with."""
+    from pde_powder.stepping.semi_implicit import _anderson_update
+
+    rng = np.random.default_rng(11)
+    n = 500
+    for collinear in (False, True):
+        xs = [rng.standard_normal(n) for _ in range(4)]
+        fs = [rng.standard_normal(n) for _ in range(4)]
+        if collinear:
+            fs[3] = fs[2] + (fs[2] - fs[1])  # dF columns 1 and 2 equal
+        x, resid = rng.standard_normal(n), rng.standard_normal(n)
+        g_x = x + resid
+        # the history after the call: the oldest entry dropped, (x, resid) appended
+        hx, hf = xs[1:] + [x], fs[1:] + [resid]
+        dX = np.stack([b - a for a, b in zip(hx[:-1], hx[1:])], axis=1)
+        dF = np.stack([b - a for a, b in zip(hf[:-1], hf[1:])], axis=1)
+        gamma = np.linalg.lstsq(dF, resid, rcond=None)[0]
+        ref = g_x - (dX + dF) @ gamma
+        got = _anderson_update(x, g_x, resid, list(xs), list(fs), depth=3)
+        assert np.all(np.isfinite(got))
+        np.testing.assert_allclose(got, ref, rtol=1e-8, atol=1e-8 * np.abs(ref).max())
+
+
 def test_compact_preconditioner_matrix_is_the_operator_on_one_component_shear():
     """For v = (v_x(y, z), 0, 0) with a constant viscosity every cross term vanishes, so the
     compact matrix of the x component applied to v_x equals eps v - s f(v) of the full
