@@ -11,7 +11,7 @@ in the environment override the grid (e.g. ``[28,224,51]``, the paper's 1 mm) an
 time (s); ``FINE_GRID_NAME`` names the result files (default ``fine_grid``).
 ``FINE_GRID_OUT`` stores the states (every T/16) in that HDF5 file, and with it
 ``FINE_GRID_RESUME=1`` continues the run stored there from its last state (a long run in
-pieces: stop one with Ctrl-C / SIGINT, the file keeps every stored state, the state of the
+pieces: stop one with Ctrl-C / SIGINT or SIGTERM, the file keeps every stored state, the state of the
 last accepted step, and each piece's wall time and solver counts as ``segments``, which the
 JSON reports with their sum).
 ``FINE_GRID_NONLINEAR`` (``picard``, ``newton`` or ``auto``) sets ``run.nonlinear``, also

@@ -8,8 +8,11 @@ kernel is compiled.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import signal
+import threading
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -45,11 +48,35 @@ MAX_STEPS = 1e9
 
 INTERRUPTED_PYPDE = "User interrupted simulation"
 STOP_INTERRUPTED = "interrupted (SIGINT / Ctrl-C)"
-"""str: ``stop_reason`` of an interrupted run"""
+"""str: ``stop_reason`` of an interrupted run (also by SIGTERM, see terminate_as_interrupt)"""
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt():
+    """While inside, SIGTERM stops the run as Ctrl-C does (the last accepted step kept).
+
+    ``kill PID`` (SIGTERM) is how batch systems and scripts stop a job, and a command
+    started in the background by a non-interactive shell ignores SIGINT (POSIX), so
+    ``kill -INT`` cannot stop it. Only the main thread can set handlers, and a handler
+    the caller installed is left alone; the previous handler comes back on exit."""
+    if threading.current_thread() is not threading.main_thread() or (
+            signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL):
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum} (SIGTERM)")
+
+    signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 class RunInterrupted(KeyboardInterrupt):
-    """A run stopped by Ctrl-C / SIGINT after its output file was closed and marked."""
+    """A run stopped by Ctrl-C / SIGINT / SIGTERM after its output file was closed and
+    marked."""
 
 
 @dataclass
@@ -350,7 +377,7 @@ class Simulation:
             # BLAS threads (scipy's GMRES, Anderson's least squares) and numba's OpenMP
             # workers would share the cores: on 2 cores with 2 numba threads the 2 mm paper
             # box ran 6x slower than with single-threaded BLAS (docs/benchmarks.md)
-            with threadpool_limits(limits=1, user_api="blas"):
+            with threadpool_limits(limits=1, user_api="blas"), terminate_as_interrupt():
                 final = controller.run(state, dt=dt_first)
         except ConvergenceError as exc:
             # the semi-implicit stepper gave up (Picard/GMRES/step control): an unstable run

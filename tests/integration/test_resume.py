@@ -260,3 +260,49 @@ def test_interrupt_between_stored_times_keeps_the_last_accepted_state(tmp_path, 
     st.close()
     # mass conserved across the interrupt
     assert res.state.data[0].sum() == pytest.approx(to_t_i.state.data[0].sum(), rel=1e-13)
+
+
+def test_sigterm_stops_a_run_like_ctrl_c(tmp_path):
+    # `kill PID` stops a run keeping its output, as Ctrl-C does (a background job started by
+    # a script ignores SIGINT); the default SIGTERM disposition is back afterwards
+    import os
+    import signal
+
+    sent = []
+
+    def terminate(state, t):
+        if t >= 0.02 - 1e-12 and not sent:
+            sent.append(t)
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    out = tmp_path / "a.h5"
+    with pytest.raises(RunInterrupted, match="continue it with resume"):
+        Simulation(_scene(0.05), out, progress=False).run(
+            [CallbackTracker(terminate, interrupts=0.01)])
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    st = read_output(out)
+    assert st.info["stop_reason"] == STOP_INTERRUPTED and not st.info["successful"]
+    assert 0.02 - 1e-12 <= float(st.times[-1]) < 0.05
+    st.close()
+    Simulation(_scene(0.05), out, progress=False, resume=True).run()
+    st = read_output(out)
+    assert st.info["successful"] and float(st.times[-1]) == pytest.approx(0.05)
+    st.close()
+
+
+def test_sigterm_handler_of_the_caller_is_left_alone(tmp_path):
+    import os
+    import signal
+
+    caught = []
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: caught.append(signum))
+    try:
+        def terminate(state, t):
+            if t >= 0.02 - 1e-12 and not caught:
+                os.kill(os.getpid(), signal.SIGTERM)
+
+        res = Simulation(_scene(0.03), None, progress=False).run(
+            [CallbackTracker(terminate, interrupts=0.01)])
+        assert caught == [signal.SIGTERM] and np.all(np.isfinite(res.state.data))
+    finally:
+        signal.signal(signal.SIGTERM, previous)
