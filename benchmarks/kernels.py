@@ -20,6 +20,9 @@ alternating batches of about ``BATCH_S`` s; the median batch gives s/call):
   must move, (M + 1) vectors for the dots, M + 2 for the other two, over its time, as a
   fraction of that bandwidth).
 
+``anderson_update``: Anderson's update of a Picard iterate (depth 4, once per Picard
+iteration), with ``tall_lstsq_s`` the time of the tall least-squares solve it replaced.
+
 ``per_gmres_iteration_s`` adds up one Picard (implicit operator) and one Newton (tangent)
 iteration from these parts: matvec, grad-div, SGS, dots and projection; compare it with the
 wall time per GMRES iteration of a run (docs/benchmarks.md, "Fine grid").
@@ -171,6 +174,26 @@ def twin_calls(c: dict) -> dict:
                                                                      x_add)}
 
 
+def anderson_calls(c: dict) -> dict:
+    """Anderson's update at depth 4 on a full history (today's normal equations), and the
+    tall least squares it replaced (np.linalg.lstsq on the n x k difference matrix)."""
+    from pde_powder.stepping.semi_implicit import _anderson_update
+
+    rng = np.random.default_rng(5)
+    n = c["w"].size
+    xs, fs = [rng.standard_normal(n) for _ in range(5)], [rng.standard_normal(n) for _ in range(5)]
+    x, resid = rng.standard_normal(n), rng.standard_normal(n)
+
+    def tall():
+        dF = np.stack([b - a for a, b in zip(fs[:-1], fs[1:])], axis=1)
+        dX = np.stack([b - a for a, b in zip(xs[:-1], xs[1:])], axis=1)
+        gamma = np.linalg.lstsq(dF, resid, rcond=None)[0]
+        return x + resid - (dX + dF) @ gamma
+
+    return {"anderson_update": lambda: _anderson_update(x, x + resid, resid, xs[:4], fs[:4], 4),
+            "anderson_update_tall_lstsq": tall}
+
+
 def twin_agreement(c: dict) -> dict:
     """Relative max difference of each numba Krylov sweep from its numpy twin."""
     basis, w, h = c["basis"], c["w"], c["h"]
@@ -221,8 +244,10 @@ def plot(results: dict, path: Path) -> None:
     width = 0.4 if base else 0.7
     ax.bar(pos, [1e3 * results["kernels"][k]["s"] for k in names], width, label="this code")
     if base:
-        ax.bar(pos + width, [1e3 * base["kernels"][k]["s"] for k in names], width,
-               label=f"at {base['rev']}")
+        # Anderson's "before" is the tall least squares timed beside it
+        before = [base["kernels"][k]["s"] if k in base["kernels"]
+                  else results["kernels"][k].get("tall_lstsq_s", np.nan) for k in names]
+        ax.bar(pos + width, [1e3 * b for b in before], width, label=f"at {base['rev']}")
     ax.set_xticks(pos + (width / 2 if base else 0), names, rotation=30, ha="right", fontsize=8)
     ax.set_ylabel("ms per call")
     ax.set_title(f"semi-implicit kernels on {results['cells']} cells, {results['threads']} "
@@ -248,6 +273,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, cells=None, baselin
     calls = kernel_calls(case, today)
     fns = {name: fn for name, (fn, _) in calls.items()}
     fns.update(twin_calls(case))
+    fns.update(anderson_calls(case))
     base_calls = {}
     if baseline:
         base_calls = kernel_calls(case, load_baseline(baseline))
@@ -265,6 +291,9 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, cells=None, baselin
             r["numpy_twin_s"] = timed[f"{name}_numpy"]["s"]
             r["speedup_vs_numpy"] = r["numpy_twin_s"] / r["s"]
         kernels[name] = r
+    kernels["anderson_update"] = {k: timed["anderson_update"][k]
+                                  for k in ("s", "compile_s", "samples")}
+    kernels["anderson_update"]["tall_lstsq_s"] = timed["anderson_update_tall_lstsq"]["s"]
     parts = ("grad_div", "sgs", "basis_dots", "subtract_projection")
     rest = sum(kernels[k]["s"] for k in parts)
     results = {"benchmark": "kernels", "tiny": bool(tiny), "cells": list(cells),

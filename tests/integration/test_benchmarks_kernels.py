@@ -19,7 +19,8 @@ def test_kernels_tiny(tmp_path):
     data = json.loads((tmp_path / "kernels.json").read_text())
     assert (tmp_path / "kernels.png").read_bytes()[:4] == b"\x89PNG"
     assert set(data["kernels"]) == {"implicit_operator", "tangent_operator", "grad_div", "sgs",
-                                    "basis_dots", "subtract_projection", "add_combination"}
+                                    "basis_dots", "subtract_projection", "add_combination",
+                                    "anderson_update"}
     for r in data["kernels"].values():
         assert r["s"] > 0
     assert max(data["twin_agreement"].values()) < 1e-12
