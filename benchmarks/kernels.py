@@ -9,6 +9,8 @@ the face viscosities and flow directions that velocity gives, and a step of
 (one untimed call, whose excess over the median is ``compile_s``, then ``REPEATS``
 alternating batches of about ``BATCH_S`` s; the median batch gives s/call):
 
+* ``face_viscosities``: the face viscosities (mu, kap) of a state, once per Picard
+  iteration; ``face_tangents``: the same with the flow directions, once per Newton iteration;
 * ``implicit_operator``: ``eps v - (dt/rho_s) f(v)`` with frozen viscosities (a Picard
   matvec); ``tangent_operator``: its Newton linearisation (a Newton matvec);
 * ``grad_div``: the implicit-pressure term subtracted in every matvec;
@@ -123,8 +125,8 @@ def make_case(cells) -> dict:
     sgs.update(eps, faces, scale, [-b for b in gd.diagonal_blocks()])
     rng = np.random.default_rng(7)
     n = 3 * eps.size
-    return {"cells": list(cells), "shape": shape, "dx": dx, "kind": kind,
-            "par_h": V.homogeneous_bc_par(par), "faces": faces, "tangents": tangents,
+    return {"cells": list(cells), "shape": shape, "dx": dx, "kind": kind, "mat": mat,
+            "par": par, "state": state, "par_h": V.homogeneous_bc_par(par), "faces": faces, "tangents": tangents,
             "eps": eps, "scale": scale, "grad_div": gd, "sgs": sgs,
             "y": rng.standard_normal((3,) + shape), "basis": rng.standard_normal((21, n)),
             "w": rng.standard_normal(n), "h": 1e-3 * rng.standard_normal(M),
@@ -144,7 +146,16 @@ def kernel_calls(c: dict, mods: dict) -> dict:
     coef = np.empty(M)
     w_sub, x_add = c["w"].copy(), c["x"].copy()
     common = (c["eps"], c["scale"], 0.0, c["dx"], c["kind"], c["par_h"], *c["faces"])
+    # the face arrays of each call are views into one buffer, so one array holds the output
+    n_faces = sum(a.size for a in V.face_arrays(shape))
+    n_tangents = sum(a.size for a in V.tangent_arrays(shape))
+    visc_buf, tang_buf = np.empty(n_faces), np.empty(n_faces + n_tangents)
+    visc_views = _views(visc_buf, V.face_arrays(shape))
+    tang_views = _views(tang_buf, V.face_arrays(shape) + V.tangent_arrays(shape))
+    state_args = (c["state"], 0.0, c["dx"], c["mat"], c["kind"], c["par"])
     return {
+        "face_viscosities": (lambda: Vm.face_viscosities(*state_args, *visc_views), visc_buf),
+        "face_tangents": (lambda: Vm.face_tangents(*state_args, *tang_views), tang_buf),
         "implicit_operator": (lambda: Vm.implicit_operator_into(y, *common, *work,
                                                                 outs["implicit"]),
                               outs["implicit"]),
@@ -161,6 +172,15 @@ def kernel_calls(c: dict, mods: dict) -> dict:
                                 None),
         "add_combination": (lambda: Km.add_combination(c["basis"], M, c["h"], x_add), None),
     }
+
+
+def _views(buf: np.ndarray, like) -> list[np.ndarray]:
+    """Contiguous views into ``buf``, one per array of ``like`` with its shape."""
+    out, start = [], 0
+    for a in like:
+        out.append(buf[start:start + a.size].reshape(a.shape))
+        start += a.size
+    return out
 
 
 def twin_calls(c: dict) -> dict:

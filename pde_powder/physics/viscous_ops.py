@@ -27,7 +27,7 @@ from .fv_kernel import (
     MAT_KIND,
     MAT_MU_CAP,
     MAT_SIN_PHI,
-    _cell_pressure,
+    cell_pressure,
     _face_gradient,
     _face_layout,
     _face_viscosity,
@@ -48,9 +48,10 @@ def _sym_index(p, q):
 
 
 @numba.njit(cache=True, parallel=True)
-def _face_viscosities(a, flat, shape, inv_dx, mat, visc, tens):
-    """Face viscosities (mu, kap) in Pa s of the padded state ``flat`` on the faces normal
-    to axis ``a`` into ``visc`` (2, nf0, nf1, nf2), and, unless ``tens`` is None (that
+def _face_viscosities(a, flat, pcell, shape, inv_dx, mat, visc, tens):
+    """Face viscosities (mu, kap) in Pa s of the padded state ``flat`` (cell pressures
+    ``pcell``, Pa, of :func:`~pde_powder.physics.fv_kernel.cell_pressure`) on the faces
+    normal to axis ``a`` into ``visc`` (2, nf0, nf1, nf2), and, unless ``tens`` is None (that
     branch is then compiled away), the unit flow direction ``N = M(g) / q`` (1, six slots
     xx, yy, zz, xy, yz, xz) of the frictional law into ``tens``, where
     ``M(g) = -sin^2(phi) (g + g^T) - (1 - 2/3 sin^2(phi)) (div v) I`` and the viscous stress
@@ -70,9 +71,7 @@ def _face_viscosities(a, flat, shape, inv_dx, mat, visc, tens):
                 R = L + sa
                 _face_gradient(flat, 1, L, R, a, strides, inv_dx, grad)
                 divv = grad[0, 0] + grad[1, 1] + grad[2, 2]
-                p_l = _cell_pressure(flat[0, L], mat)
-                p_r = _cell_pressure(flat[0, R], mat)
-                p_f = 0.5 * (p_l + p_r)
+                p_f = 0.5 * (pcell[L] + pcell[R])
                 mu, kap = _face_viscosity(grad, divv, p_f, mat)
                 visc[0, i, j, k] = mu
                 visc[1, i, j, k] = kap
@@ -191,9 +190,13 @@ def face_viscosities(state, t, dx, mat, bc_kind, bc_par, vx, vy, vz, tx=None, ty
     flat = pad.reshape((4, -1))
     shape = (state.shape[1], state.shape[2], state.shape[3])
     inv_dx = 1.0 / dx
-    _face_viscosities(0, flat, shape, inv_dx, mat, vx, tx)
-    _face_viscosities(1, flat, shape, inv_dx, mat, vy, ty)
-    _face_viscosities(2, flat, shape, inv_dx, mat, vz, tz)
+    # once per cell, not twice per face on each axis: the powder law's two powers per
+    # evaluation were most of this function's time
+    pcell = np.empty(flat.shape[1])
+    cell_pressure(flat, mat, pcell)
+    _face_viscosities(0, flat, pcell, shape, inv_dx, mat, vx, tx)
+    _face_viscosities(1, flat, pcell, shape, inv_dx, mat, vy, ty)
+    _face_viscosities(2, flat, pcell, shape, inv_dx, mat, vz, tz)
 
 
 @numba.njit(cache=True, parallel=True)
