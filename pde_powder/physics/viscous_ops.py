@@ -24,15 +24,16 @@ import numpy as np
 from .fv_kernel import (
     BC_PERIODIC,
     KIND_POWDER,
+    MAT_GDOT_MIN,
     MAT_KIND,
     MAT_MU_CAP,
+    MAT_MU_N,
     MAT_SIN_PHI,
-    cell_pressure,
-    _face_gradient,
     _face_layout,
-    _face_viscosity,
+    cell_pressure,
     fill_ghosts,
 )
+from .rheology import frictional_viscosities, j2_invariant
 
 
 @numba.njit(inline="always", cache=True)
@@ -47,6 +48,17 @@ def _sym_index(p, q):
     return 5
 
 
+@numba.njit(inline="always", cache=True)
+def _grad_entry(row, L, R, b, a, sb, ib):
+    """d v_c / d x_b on the face between flat cells L and R (normal ``a``) from the row
+    ``row`` of component c: the same operations, in the same order, as
+    :func:`~pde_powder.physics.fv_kernel._face_gradient` (``sb`` the stride of axis b,
+    ``ib`` 1/dx_b)."""
+    if b == a:
+        return (row[R] - row[L]) * ib
+    return 0.25 * ib * (row[L + sb] - row[L - sb] + row[R + sb] - row[R - sb])
+
+
 @numba.njit(cache=True, parallel=True)
 def _face_viscosities(a, flat, pcell, shape, inv_dx, mat, visc, tens):
     """Face viscosities (mu, kap) in Pa s of the padded state ``flat`` (cell pressures
@@ -56,25 +68,49 @@ def _face_viscosities(a, flat, pcell, shape, inv_dx, mat, visc, tens):
     xx, yy, zz, xy, yz, xz) of the frictional law into ``tens``, where
     ``M(g) = -sin^2(phi) (g + g^T) - (1 - 2/3 sin^2(phi)) (div v) I`` and the viscous stress
     is ``kap M(g)``. ``N`` is 0 where the law is not rate-dependent in that way (Newtonian,
-    capped, P = 0 or q = 0): there the tangent is the frozen-viscosity operator."""
+    capped, P = 0 or q = 0): there the tangent is the frozen-viscosity operator.
+
+    The nine gradient entries are scalars computed from 1D rows of ``flat`` (as in
+    :func:`_viscous_flux`), with the operations of ``_face_gradient`` and
+    ``_face_viscosity``, so the result is the fused kernel's to the last bit."""
     st0, st1, sa, o0, o1, o2 = _face_layout(a, shape)
-    strides = (st0, st1, 1)
     nf0, nf1, nf2 = visc.shape[1], visc.shape[2], visc.shape[3]
     powder = mat[MAT_KIND] == KIND_POWDER
-    s2 = mat[MAT_SIN_PHI] * mat[MAT_SIN_PHI]
+    sin_phi = mat[MAT_SIN_PHI]
+    s2 = sin_phi * sin_phi
     mu_cap = mat[MAT_MU_CAP]
+    gdot_min = mat[MAT_GDOT_MIN]
+    mu_n = mat[MAT_MU_N]
+    i0, i1, i2 = inv_dx[0], inv_dx[1], inv_dx[2]
+    # 1D rows: with 2D indexing of a runtime row the loop took about twice as long
+    u0, u1, u2 = flat[1], flat[2], flat[3]
     for i in numba.prange(nf0):
-        grad = np.empty((3, 3))
         for j in range(nf1):
+            base = (i + o0) * st0 + (j + o1) * st1 + o2
+            mu_row, kap_row = visc[0, i, j], visc[1, i, j]
             for k in range(nf2):
-                L = (i + o0) * st0 + (j + o1) * st1 + (k + o2)
+                L = base + k
                 R = L + sa
-                _face_gradient(flat, 1, L, R, a, strides, inv_dx, grad)
-                divv = grad[0, 0] + grad[1, 1] + grad[2, 2]
+                g00 = _grad_entry(u0, L, R, 0, a, st0, i0)
+                g10 = _grad_entry(u1, L, R, 0, a, st0, i0)
+                g20 = _grad_entry(u2, L, R, 0, a, st0, i0)
+                g01 = _grad_entry(u0, L, R, 1, a, st1, i1)
+                g11 = _grad_entry(u1, L, R, 1, a, st1, i1)
+                g21 = _grad_entry(u2, L, R, 1, a, st1, i1)
+                g02 = _grad_entry(u0, L, R, 2, a, 1, i2)
+                g12 = _grad_entry(u1, L, R, 2, a, 1, i2)
+                g22 = _grad_entry(u2, L, R, 2, a, 1, i2)
+                divv = g00 + g11 + g22
                 p_f = 0.5 * (pcell[L] + pcell[R])
-                mu, kap = _face_viscosity(grad, divv, p_f, mat)
-                visc[0, i, j, k] = mu
-                visc[1, i, j, k] = kap
+                if powder:
+                    j2 = j2_invariant(g00, g11, g22, 0.5 * (g01 + g10), 0.5 * (g12 + g21),
+                                      0.5 * (g02 + g20))
+                    mu, kap = frictional_viscosities(p_f, j2, divv, sin_phi, gdot_min,
+                                                     mu_cap)
+                else:
+                    mu, kap = mu_n, 0.0
+                mu_row[k] = mu
+                kap_row[k] = kap
                 if tens is None:
                     continue
                 live = powder and p_f > 0.0 and kap > 0.0 and math.isfinite(kap)
@@ -83,11 +119,12 @@ def _face_viscosities(a, flat, pcell, shape, inv_dx, mat, visc, tens):
                 if live:
                     q = p_f / kap  # 1/s
                     diag = -(1.0 - 2.0 / 3.0 * s2) * divv
-                    for c in range(3):
-                        tens[c, i, j, k] = (-2.0 * s2 * grad[c, c] + diag) / q
-                    tens[3, i, j, k] = -s2 * (grad[0, 1] + grad[1, 0]) / q
-                    tens[4, i, j, k] = -s2 * (grad[1, 2] + grad[2, 1]) / q
-                    tens[5, i, j, k] = -s2 * (grad[0, 2] + grad[2, 0]) / q
+                    tens[0, i, j, k] = (-2.0 * s2 * g00 + diag) / q
+                    tens[1, i, j, k] = (-2.0 * s2 * g11 + diag) / q
+                    tens[2, i, j, k] = (-2.0 * s2 * g22 + diag) / q
+                    tens[3, i, j, k] = -s2 * (g01 + g10) / q
+                    tens[4, i, j, k] = -s2 * (g12 + g21) / q
+                    tens[5, i, j, k] = -s2 * (g02 + g20) / q
                 else:
                     for c in range(6):
                         tens[c, i, j, k] = 0.0
