@@ -336,7 +336,10 @@ class SemiImplicitSolver(SolverBase):
                     V.face_tangents(trial, t1, dx, mat, kind, par, *faces, *tangents)
                 else:
                     V.face_viscosities(trial, t1, dx, mat, kind, par, *faces)
-                b = rhs0 + scale * V.viscous_force(zeros, t1, dx, kind, par, *faces)
+                # the walls' part of the viscous force (v = 0 inside), into the reused
+                # work arrays: fresh ones were paged in on every Picard iteration
+                b = rhs0 + scale * V.viscous_force_into(zeros, t1, dx, kind, par, *faces,
+                                                        *work)
                 # Jacobi and SGS are set up for every Picard iterate (cheap); AMG's setup is reused
                 # across iterates and steps until a solve needs more than rebuild_iters
                 # iterations or it is reuse_steps steps old: a stale hierarchy is still a
