@@ -93,7 +93,12 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, grid=None, t_end=No
     every = sim.interrupts(min(T / 16, spec["t_end"]))
     res = sim.run([CallbackTracker(progress, interrupts=every)])
     st = res.info["solver"]["semi_implicit"]
-    wf = res.trackers["wall_force"].values[-1]
+    def last(name):
+        # a short piece (FINE_GRID_T_END) may end before a tracker's first record
+        values = res.trackers[name].values
+        return values[-1] if values else None
+
+    wf = last("wall_force")
     centre = tuple(n // 2 for n in sim.grid.shape)
     hist = st["history"]
     out = {
@@ -106,9 +111,9 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, grid=None, t_end=No
         "dt_max_s": st["dt_max_used"], "picard_total": st["picard_total"],
         "gmres_total": st["gmres_total"], "picard_unconverged": st["picard_unconverged"],
         "retries": st["retries"], "precond_setups": st["precond_setups"],
-        "limits_s": sim.limits, "mass_drift": res.trackers["mass_drift"].values[-1],
+        "limits_s": sim.limits, "mass_drift": last("mass_drift"),
         "max_speed_over_v0": float(np.sqrt((res.state.data[1:] ** 2).sum(axis=0)).max()) / V0,
-        "wall_force_x_N": {side: wf[side][0] for side in ("y_lo", "y_hi")},
+        "wall_force_x_N": None if wf is None else {side: wf[side][0] for side in ("y_lo", "y_hi")},
         "centre_eps": float(res.state.data[(0,) + centre]),
         "history": [list(h) for h in hist],
     }
@@ -125,7 +130,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, grid=None, t_end=No
           f"({out['wall_min']:.2f} min; warm-up {warm_up:.1f} s, {sim.threads} threads), "
           f"{out['steps']} steps (dt {out['dt_min_s']:.2e}..{out['dt_max_s']:.2e} s), "
           f"{out['picard_total']} Picard / {out['gmres_total']} GMRES iterations, "
-          f"mass drift {out['mass_drift']:.2e}")
+          f"mass drift {out['mass_drift'] if out['mass_drift'] is not None else float('nan'):.2e}")
     # another grid or end time goes to its own file, so the 2 mm result is not overwritten
     name = os.environ.get("FINE_GRID_NAME", "fine_grid") if not tiny else "fine_grid"
     return finish(name, out, out_dir, plot, t0=t0)

@@ -130,10 +130,12 @@ class SemiImplicitSolver(SolverBase):
             change grows, or whose GMRES solve needs more than ``newton_gmres`` times the
             last Picard solve's iterations (at least ``newton_gmres_min``; the solve is then
             dropped), is
-            followed by a Picard iteration; after two dropped solves the step ends with
-            Picard. Both stop on the same change criterion, so they solve the same step to
+            followed by a Picard iteration; after two such failures the step ends with
+            Picard (from its best iterate when the last failure was a growing change). Both
+            stop on the same change criterion, so they solve the same step to
             ``picard_tol``. ``"auto"``: Newton, but a step (or failed attempt) with a
-            dropped Newton solve makes the next k attempts Picard only (k = 1, 2, 4, ... up
+            dropped Newton solve, or one that gave Newton up on growing changes, makes the
+            next k attempts Picard only (k = 1, 2, 4, ... up
             to :attr:`AUTO_WAIT_MAX` while the drops go on; back to 1 after a Newton step
             without one): after an impulsive wall start Newton's linear systems are hard and
             Picard is faster, in developed flow Newton is
@@ -246,20 +248,28 @@ class SemiImplicitSolver(SolverBase):
         tangents = V.tangent_arrays(shape) if newton else None
         stats["newton_steps"] = 0
         stats["newton_dropped"] = 0  # Newton solves cut off at their GMRES budget
+        stats["newton_stalled"] = 0  # Newton steps whose change grew
+        stats["newton_given_up"] = 0  # attempts that went on with Picard after two failures
         stats["newton_waited"] = 0  # attempts auto made Picard-only after a drop
+
+        def failures() -> int:
+            # what makes auto wait: dropped solves, and attempts where Newton stalled out
+            # (at a wall switch the tangent of the nonsmooth law can mislead step after step
+            # while each solve converges: the 1 mm box spent 800 s on 1e-3 s that way)
+            return stats["newton_dropped"] + stats["newton_given_up"]
 
         def newton_this_attempt() -> bool:
             """auto: judge the last attempt that tried Newton, then decide for this one."""
             if not auto:
                 return newton
             if backoff["tried"]:
-                if stats["newton_dropped"] > backoff["dropped"]:
+                if failures() > backoff["dropped"]:
                     backoff["wait"] = backoff["next"]
                     backoff["next"] = min(2 * backoff["next"], auto_wait_max)
                 else:
                     backoff["next"] = 1
             backoff["tried"] = backoff["wait"] == 0
-            backoff["dropped"] = stats["newton_dropped"]
+            backoff["dropped"] = failures()
             if not backoff["tried"]:
                 backoff["wait"] -= 1
                 stats["newton_waited"] += 1
@@ -417,6 +427,12 @@ class SemiImplicitSolver(SolverBase):
                 if use_newton:
                     picard_next = change > prev_change
                     x = g_x
+                    if picard_next:
+                        stats["newton_stalled"] += 1
+                        newton_fails += 1
+                        if newton_fails == 2:  # Picard for the rest, from the best iterate
+                            stats["newton_given_up"] += 1
+                            x = best[1]
                     xs.clear()  # the Picard history does not describe Newton iterates
                     fs.clear()
                 else:

@@ -137,6 +137,32 @@ def test_auto_backs_off_to_picard_while_newton_solves_are_dropped():
     assert dv < 1e-2 * float(np.abs(s_p[1:]).max()), dv
 
 
+def test_newton_that_stalls_is_given_up_for_picard_and_auto_backs_off(monkeypatch):
+    """A tangent operator scaled by 0.3 makes every Newton correction 3.3x too long, so its
+    change grows (as the true tangent of the nonsmooth law can at a wall switch) while every
+    solve converges: Newton is given up for Picard after two such steps, from the best
+    iterate, the steps still end at picard_tol, and auto waits with Picard as it does after
+    dropped solves."""
+    from pde_powder.physics import viscous_ops
+
+    true_tangent = viscous_ops.tangent_operator_into
+
+    def misleading(*args):
+        return 0.3 * true_tangent(*args)
+
+    s_p, _ = _tiny_box_fixed_steps("picard")
+    monkeypatch.setattr(viscous_ops, "tangent_operator_into", misleading)
+    s_n, st_n = _tiny_box_fixed_steps("newton")
+    s_a, st_a = _tiny_box_fixed_steps("auto")
+    assert st_n["newton_dropped"] == 0 and st_n["newton_stalled"] >= 2 * st_n["newton_given_up"]
+    assert st_n["newton_given_up"] >= 5 and st_n["steps"] == 10
+    assert st_a["newton_given_up"] >= 1 and st_a["newton_waited"] >= 1
+    assert st_a["newton_given_up"] < st_n["newton_given_up"]
+    scale = float(np.abs(s_p[1:]).max())
+    for s in (s_n, s_a):
+        assert float(np.abs(s[1:] - s_p[1:]).max()) < 1e-2 * scale
+
+
 @pytest.mark.parametrize("precond,nonlinear",
                          [(p, "newton") for p in sorted(PRECONDITIONERS)] + [("sgs", "picard")])
 def test_uncapped_powder_shear_transmits_p_sin_phi_at_1000x_the_explicit_step(precond,
