@@ -18,7 +18,8 @@ def test_kernels_tiny(tmp_path):
     kernels.run(tiny=True, out_dir=tmp_path, baseline="")
     data = json.loads((tmp_path / "kernels.json").read_text())
     assert (tmp_path / "kernels.png").read_bytes()[:4] == b"\x89PNG"
-    assert set(data["kernels"]) == {"implicit_operator", "tangent_operator", "grad_div", "sgs",
+    assert set(data["kernels"]) == {"face_viscosities", "face_tangents", "implicit_operator",
+                                    "tangent_operator", "grad_div", "sgs",
                                     "basis_dots", "subtract_projection", "add_combination",
                                     "anderson_update"}
     for r in data["kernels"].values():
