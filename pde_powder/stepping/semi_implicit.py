@@ -255,7 +255,7 @@ class SemiImplicitSolver(SolverBase):
         def failures() -> int:
             # what makes auto wait: dropped solves, and attempts where Newton stalled out
             # (at a wall switch the tangent of the nonsmooth law can mislead step after step
-            # while each solve converges: the 1 mm box spent 800 s on 1e-3 s that way)
+            # while each solve converges: the 1 mm box spent 810 s on 0.00085 s that way)
             return stats["newton_dropped"] + stats["newton_given_up"]
 
         def newton_this_attempt() -> bool:
