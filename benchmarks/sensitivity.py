@@ -70,7 +70,7 @@ from pde_powder.scene.builtins import T
 from pde_powder.scene.schema import DEFAULT_GDOT_MIN
 from pde_powder.simulation import Simulation
 from pde_powder.viz.deadzone import dead_zone
-from pde_powder.viz.rundata import RunData, wall_period
+from pde_powder.viz.rundata import RunData, load_run, wall_period
 
 SCENE = "paper-box"
 GRID_DEFAULT = [5, 40, 9]
@@ -211,6 +211,42 @@ def run_case(overrides, tiny: bool) -> dict:
     rec["observables"] = observables(sim, times, data, window)
     rec["ok"] = bool(np.all(np.isfinite(data)))
     return rec
+
+
+def file_observables(path, window: float | None = None, regular_only: bool = True) -> dict:
+    """The observables of a stored run (an output file of ``pde-powder run`` or of the
+    fine-grid benchmark), over its last ``window`` s (default: one wall period, the results
+    page's second period T <= t <= 2T of a two-period run).
+
+    ``regular_only`` keeps only the states on the scene's ``run.save_every`` grid: a run
+    continued in pieces also stores the state where each piece stopped, which would weigh
+    the averages towards those times. ``centre_eps_t0`` is taken from the scene's initial
+    state (a continued file may not hold t = 0). Added: ``stored_times_used`` (s), and at the
+    last of them ``eps_min_end``, ``eps_max_end`` and ``cells_below_eps_min_end`` (cells
+    below the material's eps_min)."""
+    run = load_run(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sim = Simulation(run.scene, progress=False)
+    times = np.asarray(run.times, dtype=float)
+    keep = np.ones(len(times), dtype=bool)
+    every = run.scene.run.save_every
+    if regular_only and every:
+        k = np.round(times / every)
+        keep = np.abs(times - k * every) <= 1e-9 * max(every, float(np.max(np.abs(times))))
+    data = np.concatenate([run.eps[keep, None], run.v[keep]], axis=1)
+    times = times[keep]
+    window = run.period if window is None else float(window)
+    out = observables(sim, times, data, window)
+    ic = tuple(out["centre_cell"])
+    out["centre_eps_t0"] = float(sim.state0.data[(0,) + ic])
+    out["centre_eps_change"] = out["centre_eps"] - out["centre_eps_t0"]
+    eps_end = data[-1, 0]
+    out["stored_times_used"] = times.tolist()
+    out["eps_min_end"] = float(eps_end.min())
+    out["eps_max_end"] = float(eps_end.max())
+    out["cells_below_eps_min_end"] = int(np.count_nonzero(eps_end < sim.scene.material.eps_min))
+    return out
 
 
 def _rel(value, ref) -> float:
@@ -404,3 +440,17 @@ def plot(results: dict, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+if __name__ == "__main__":
+    # python -m benchmarks.sensitivity FILE [--window S]: the observables of a stored run
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.sensitivity",
+                                     description=file_observables.__doc__.split("\n\n")[0])
+    parser.add_argument("file", help="output file (HDF5) of a run with both fields stored")
+    parser.add_argument("--window", type=float, default=None,
+                        help="averaging window at the end of the run, s (default: one period)")
+    args = parser.parse_args()
+    print(json.dumps(file_observables(args.file, args.window), indent=1))

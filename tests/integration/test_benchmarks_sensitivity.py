@@ -74,3 +74,41 @@ def test_the_viscosity_cap_lets_the_powder_move_more(data):
     runs = {r["label"]: r["observables"]["mean_speed_over_v0"]
             for r in data["parameters"]["mu_cap"]["runs"]}
     assert runs["mu_cap 100"] > runs["mu_cap 1000"] > runs["uncapped"]
+
+
+def test_file_observables_match_the_run_in_memory_and_skip_states_off_the_save_grid(tmp_path):
+    """The observables read back from an output file equal those of the same run's states
+    in memory; a state stored between the save times (where a piece of a long run stopped)
+    is left out unless asked for, and with it the numbers would differ."""
+    import numpy as np
+    from pde import MemoryStorage
+
+    from pde_powder.io import append_state
+    from pde_powder.simulation import Simulation
+
+    scene = sensitivity.make_scene([], tiny=True)
+    path = tmp_path / "run.h5"
+    sim = Simulation(scene, path, progress=False)
+    mem = MemoryStorage()
+    sim.run(extra_trackers=[mem.tracker(scene.run.save_every)])
+    times, data = np.asarray(mem.times, dtype=float), np.asarray(mem.data, dtype=float)
+    window = sensitivity.WINDOW_TINY
+    ref = sensitivity.observables(sim, times, data, window)
+    got = sensitivity.file_observables(path, window)
+    assert got["stored_times_used"] == pytest.approx(times.tolist(), rel=0, abs=1e-12)
+    for key in (*sensitivity.OBSERVABLES, "centre_eps_t0", "force_ratio_max"):
+        assert got[key] == pytest.approx(ref[key], rel=1e-12, abs=1e-15), key
+    assert got["eps_min_end"] == pytest.approx(float(data[-1, 0].min()), rel=1e-15)
+
+    # a piece that stopped half a save interval after the end, in a dilated state
+    odd = data[-1].copy()
+    odd[0] = 0.3
+    append_state(path, odd, float(times[-1] + 0.5 * scene.run.save_every))
+    again = sensitivity.file_observables(path, window)
+    for key in sensitivity.OBSERVABLES:
+        assert again[key] == pytest.approx(got[key], rel=1e-12, abs=1e-15), key
+    with np.errstate(invalid="ignore"):  # no pressure at eps = 0.3: force / limit is 0 / 0
+        every_state = sensitivity.file_observables(path, window, regular_only=False)
+    assert every_state["eps_min_end"] == pytest.approx(0.3)
+    assert every_state["cells_below_eps_min_end"] == odd[0].size
+    assert every_state["centre_eps"] != pytest.approx(got["centre_eps"], rel=1e-6)
