@@ -45,6 +45,8 @@ for values that are zero). The dead-zone heights are quantised by the cell heigh
 smoke test; its numbers mean nothing).
 
 Writes ``sensitivity.json`` and ``sensitivity.png`` into ``out_dir`` and prints a table.
+``python -m benchmarks.sensitivity FILE [--window S]`` prints the same observables of a stored
+run (:func:`file_observables`), as JSON.
 """
 
 from __future__ import annotations
