@@ -2,14 +2,18 @@
 
 ``python -m benchmarks nonlinear [--tiny]``
 
-Full (about 11 min on the 2-core machine): 14 x 112 x 26 cells (2 mm), adaptive
+Full (about 20 min on the 2-core machine): 14 x 112 x 26 cells (2 mm), adaptive
 semi-implicit stepper with the implicit pressure (the scene's default run), side by side in
 one process:
 
 - ``start``: from rest, the walls starting impulsively, 0 -> 0.44 s (T/4);
 - ``developed``: from the state at t = 0.44 s (computed once with Picard and stored), to the
   next wall switch at 0.88 s: the flow between two switches, where Picard stalls on a few
-  wall cells. The resumed run goes on with the step the stored piece proposed.
+  wall cells. The resumed run goes on with the step the stored piece proposed;
+- ``switch``: from the state at the first wall switch, t = T/2 = 0.88 s (the same stored
+  Picard run, continued), to 0.99 s (T/16 after it): the walls reverse, the step falls by
+  orders of magnitude and climbs back, and Newton's tangent of the nonsmooth law can
+  mislead (the 1 mm run spent about 1300 s on each such 0.11 s).
 
 Each regime runs ``repeats`` times per solver (2; tiny 1), the solvers alternating within
 each repeat, after a warm-up (numba compile and first steps on a tiny grid, reported
@@ -18,7 +22,7 @@ apart); ``wall_s`` is the median over the repeats, the counts are those of the f
 steps among them), Newton solves dropped at their GMRES budget, attempts auto kept
 Picard-only after a drop, GMRES iterations, and the
 largest difference of the final states (v relative to the wall speed, eps). Tiny (the CI
-test): 3 x 16 x 5 cells, 0 -> T/32 and T/32 -> T/16. Writes ``nonlinear.json`` and
+test): 3 x 16 x 5 cells, 0 -> T/32, T/32 -> T/16 and T/2 -> T/2 + T/64. Writes ``nonlinear.json`` and
 ``nonlinear.png``.
 """
 
@@ -39,10 +43,13 @@ from ._common import finish
 from .fine_grid import _scene
 from .stepper_comparison import machine_info
 
-FULL = {"grid": [14, 112, 26], "start": (0.0, T / 4), "developed": (T / 4, T / 2),
-        "repeats": 2}
-TINY = {"grid": [3, 16, 5], "start": (0.0, T / 32), "developed": (T / 32, T / 16),
-        "repeats": 1}
+#: regime -> (t_start, t_end) in s; a regime with t_start > 0 resumes a stored Picard state
+FULL = {"grid": [14, 112, 26], "repeats": 2,
+        "regimes": {"start": (0.0, T / 4), "developed": (T / 4, T / 2),
+                    "switch": (T / 2, T / 2 + T / 16)}}
+TINY = {"grid": [3, 16, 5], "repeats": 1,
+        "regimes": {"start": (0.0, T / 32), "developed": (T / 32, T / 16),
+                    "switch": (T / 2, T / 2 + T / 64)}}
 SOLVERS = ("picard", "newton", "auto")
 
 
@@ -63,8 +70,22 @@ def _one(grid, t_end, nonlinear, save_every, store=None) -> tuple[dict, np.ndarr
     return row, res.state.data.copy()
 
 
+def _start_states(grid, times, save_every, tmp) -> dict:
+    """Picard states at ``times`` (s, > 0), not timed: one run from rest, each file continuing
+    a copy of the one before; {time: file}."""
+    files, prev = {}, None
+    for t in sorted(set(times)):
+        path = Path(tmp) / f"start_{len(files)}.h5"
+        if prev is not None:
+            shutil.copy(prev, path)
+        Simulation(_scene(grid, t, f"run.save_every={save_every!r}"), path, progress=False,
+                   resume=prev is not None).run()
+        files[t] = prev = path
+    return files
+
+
 def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
-    """Run both regimes with both solvers; returns the dict written to ``nonlinear.json``."""
+    """Run every regime with every solver; returns the dict written to ``nonlinear.json``."""
     spec = TINY if tiny else FULL
     grid = spec["grid"]
     out_dir = Path(out_dir)
@@ -75,23 +96,20 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
     warm_up = time.perf_counter() - t0
     out = {"benchmark": "nonlinear", "tiny": bool(tiny), "machine": machine_info(),
            "grid": grid, "warm_up_s": warm_up, "repeats": spec["repeats"], "regimes": {}}
+    regimes = spec["regimes"]
+    # every run stores at the same interval, so the later regimes can resume
+    save_every = min([T / 16] + [t for t, _ in regimes.values() if t > 0])
     with tempfile.TemporaryDirectory() as tmp:
-        start_file = Path(tmp) / "start.h5"
-        t_mid = spec["developed"][0]
-        # every run stores at the same interval, so the developed regime can resume
-        save_every = min(T / 16, t_mid)
-        # the stored state the developed regime starts from (Picard, not timed)
-        Simulation(_scene(grid, t_mid, f"run.save_every={save_every!r}"), start_file,
-                   progress=False).run()
-        for regime in ("start", "developed"):
+        starts = _start_states(grid, [t for t, _ in regimes.values() if t > 0], save_every, tmp)
+        for regime, (t_start, t_end) in regimes.items():
             rows, states, walls = {}, {}, {nl: [] for nl in SOLVERS}
             for _ in range(spec["repeats"]):
                 for nl in SOLVERS:
                     store = None
-                    if regime == "developed":
+                    if t_start > 0:
                         store = Path(tmp) / f"{nl}.h5"
-                        shutil.copy(start_file, store)
-                    row, state = _one(grid, spec[regime][1], nl, save_every, store)
+                        shutil.copy(starts[t_start], store)
+                    row, state = _one(grid, t_end, nl, save_every, store)
                     walls[nl].append(row["wall_s"])
                     rows.setdefault(nl, row)
                     states.setdefault(nl, state)

@@ -1,4 +1,4 @@
-"""The Picard / Newton / auto benchmark in tiny mode: files, both regimes and all solvers,
+"""The Picard / Newton / auto benchmark in tiny mode: files, every regime and all solvers,
 the same states to the Picard tolerance, mass conserved, Newton actually used (no timing
 assertions)."""
 
@@ -13,7 +13,7 @@ def test_nonlinear_tiny(tmp_path):
     nonlinear.run(tiny=True, out_dir=tmp_path)
     data = json.loads((tmp_path / "nonlinear.json").read_text())
     assert (tmp_path / "nonlinear.png").read_bytes()[:4] == b"\x89PNG"
-    assert set(data["regimes"]) == {"start", "developed"}
+    assert set(data["regimes"]) == {"start", "developed", "switch"}
     for rows in data["regimes"].values():
         assert [r["nonlinear"] for r in rows] == list(nonlinear.SOLVERS)
         picard, newton, auto = rows
@@ -26,3 +26,6 @@ def test_nonlinear_tiny(tmp_path):
         for r in (newton, auto):
             assert r["dv_over_v0"] < 1e-2 and r["deps"] < 1e-3
     assert data["regimes"]["developed"][0]["t_start_s"] > 0
+    # the switch regime starts from the stored state at the first wall switch
+    from pde_powder.scene.builtins import T
+    assert abs(data["regimes"]["switch"][0]["t_start_s"] - T / 2) < 1e-9
