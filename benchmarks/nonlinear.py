@@ -2,7 +2,7 @@
 
 ``python -m benchmarks nonlinear [--tiny]``
 
-Full (about 20 min on the 2-core machine): 14 x 112 x 26 cells (2 mm), adaptive
+Full (about 30 min on the 2-core machine): 14 x 112 x 26 cells (2 mm), adaptive
 semi-implicit stepper with the implicit pressure (the scene's default run), side by side in
 one process:
 
