@@ -11,7 +11,8 @@ Under pytest-xdist (``-n auto``, the README's test command) each worker process:
   tests/unit/test_preconditioners.py on a cold cache). A user-set ``NUMBA_CACHE_DIR`` is
   left alone.
 
-Both have to be set before numba and pde_powder are imported, which this file is loaded before.
+The thread count has to be set before numba is imported, and the cache folder before any
+kernel module is; this file is loaded before both.
 """
 
 import os
@@ -21,6 +22,8 @@ WORKER = os.environ.get("PYTEST_XDIST_WORKER")
 if WORKER:
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     if not os.environ.get("NUMBA_CACHE_DIR"):
-        base = os.environ.get("PDE_POWDER_CACHE") or os.path.join(
-            os.path.expanduser("~"), ".cache", "pde_powder")
-        os.environ["PDE_POWDER_CACHE"] = os.path.join(base, f"xdist-{WORKER}")
+        from pde_powder import physics  # imports numba, after its thread count is set
+
+        # in the environment too, so the subprocesses of a test use the worker's folder
+        os.environ["PDE_POWDER_CACHE"] = os.path.join(physics.cache_base(), f"xdist-{WORKER}")
+        physics.configure_numba_cache()

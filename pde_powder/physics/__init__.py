@@ -16,14 +16,22 @@ import pathlib
 import numba
 
 
-def _configure_numba_cache() -> None:
+def cache_base() -> str:
+    """The folder that holds the numba cache folders: ``$PDE_POWDER_CACHE``, else
+    ``~/.cache/pde_powder``."""
+    return os.environ.get("PDE_POWDER_CACHE") or os.path.join(
+        os.path.expanduser("~"), ".cache", "pde_powder")
+
+
+def configure_numba_cache() -> None:
+    """Point numba's cache at ``cache_base()/numba-<hash of this package's sources>``,
+    unless ``NUMBA_CACHE_DIR`` is set. Run at import; run again after changing
+    ``$PDE_POWDER_CACHE``, before any kernel module is imported."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
     sources = sorted(pathlib.Path(__file__).parent.glob("*.py"))
     digest = hashlib.sha1(b"".join(p.read_bytes() for p in sources)).hexdigest()[:12]
-    base = os.environ.get("PDE_POWDER_CACHE") or os.path.join(
-        os.path.expanduser("~"), ".cache", "pde_powder")
-    numba.config.CACHE_DIR = os.path.join(base, f"numba-{digest}")
+    numba.config.CACHE_DIR = os.path.join(cache_base(), f"numba-{digest}")
 
 
-_configure_numba_cache()
+configure_numba_cache()
