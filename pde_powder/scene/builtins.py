@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import copy
 
+from .classes import Scene
 from .errors import SceneError
-from .schema import Scene, scene_from_dict
+from .validate import scene_from_dict
 
 V0 = 0.13  #: wall speed amplitude (m/s)
 T = 1.76  #: wall period (s)

@@ -14,8 +14,11 @@ import tomllib
 from typing import Any
 
 from .builtins import builtin_scene_data, builtin_scene_names
+from .checks import _allowed
+from .classes import Scene
+from .convert import scene_to_dict
 from .errors import SceneError
-from .schema import SCHEMA_TABLES, Scene, _allowed, scene_from_dict, scene_to_dict
+from .validate import SCHEMA_TABLES, scene_from_dict
 
 _BARE_KEY_CHARS = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-")
 _ESCAPES = {"\\": "\\\\", '"': '\\"', "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}

@@ -372,7 +372,8 @@ def test_builtin_wall_velocities():
 
 def test_cosine_wave_velocity():
     w = builtin_scene("stokes").walls.y_lo
-    assert w.velocity(0.0) == (V0, 0.0, 0.0)
+    # at t = 0 the value just after it: cos(2 pi 4e-9) = 1 - 3e-16
+    assert w.velocity(0.0) == pytest.approx((V0, 0.0, 0.0), rel=1e-14, abs=0.0)
     assert w.velocity(T / 4)[0] == pytest.approx(0.0, abs=1e-15)
     assert w.velocity(T / 2)[0] == pytest.approx(-V0)
     assert w.velocity(T / 3)[0] == pytest.approx(V0 * -0.5)  # cos(2 pi / 3) = -1/2
