@@ -206,7 +206,11 @@ def _run(value: Any) -> Run:
             raise SceneError(f"run.dt = {_fmt(dt)} must be <= run.t_end = {_fmt(t_end)} s")
     save_every = _positive("run.save_every", _required(t, "run", "save_every", " (s)"), "s")
     if save_every > t_end:
-        raise SceneError(f"run.save_every = {_fmt(save_every)} must be <= run.t_end = {_fmt(t_end)} s")
+        # a short run of a scene (--set run.t_end=0.02 alone) stores its start and its end
+        _logger.warning("run.save_every = %s s is longer than run.t_end = %s s: run.save_every "
+                        "is set to run.t_end, so the run stores t = 0 and t = t_end",
+                        _fmt(save_every), _fmt(t_end))
+        save_every = t_end
     d = Run(t_end=t_end, save_every=save_every)
     return Run(
         t_end=t_end, save_every=save_every, dt=dt,

@@ -1,6 +1,7 @@
 """Unit tests of pde_powder.scene: round trips, validation messages, overrides, walls."""
 
 import dataclasses
+import logging
 import math
 import os
 import pathlib
@@ -238,6 +239,37 @@ def test_dt_larger_than_t_end():
     d = powder()
     d["run"]["dt"] = 10.0
     assert "run.dt = 10.0 must be <= run.t_end" in error_of(d)
+
+
+def test_short_t_end_alone_stores_at_t_end(caplog):
+    """A t_end shorter than the scene's save_every (paper-box: T/16 = 0.11 s) is a short run:
+    it stores t = 0 and t_end, and the log says so."""
+    with caplog.at_level(logging.WARNING, logger="pde_powder.scene"):
+        s = load_scene("paper-box", ["run.t_end=0.02"])
+    assert s.run.t_end == 0.02 and s.run.save_every == 0.02
+    notes = [r.getMessage() for r in caplog.records if r.name == "pde_powder.scene"]
+    assert len(notes) == 1
+    assert "run.save_every = 0.11 s is longer than run.t_end = 0.02 s" in notes[0]
+    assert "t = t_end" in notes[0]
+    # the stored scene holds the interval that is used: reading it back adds no note
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="pde_powder.scene"):
+        assert scene_from_toml(scene_to_toml(s)) == s
+    assert not caplog.records
+
+
+def test_save_every_not_above_t_end_gives_no_note(caplog):
+    with caplog.at_level(logging.WARNING, logger="pde_powder.scene"):
+        s = load_scene("paper-box", ["run.t_end=0.22"])
+        assert load_scene("paper-box", ["run.t_end=0.11"]).run.save_every == 0.11
+    assert s.run.save_every == T / 16
+    assert not caplog.records
+
+
+@pytest.mark.parametrize("value", ["0", "-0.11", "nan", "inf", '"often"'])
+def test_save_every_nonsense_is_refused(value):
+    with pytest.raises(SceneError, match=r"run\.save_every .*(> 0 s|number)"):
+        load_scene("paper-box", ["run.t_end=0.02", f"run.save_every={value}"])
 
 
 def test_direction_not_tangential():
