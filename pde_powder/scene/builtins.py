@@ -1,4 +1,5 @@
-"""Built-in scenes: the device of spec section 4 and its verification cases.
+"""Built-in scenes: the oscillating shear box of the README and its verification cases
+(docs/user-guide.md section 2 lists their keys; docs/results.md gives the box's results).
 
 Each scene is kept as the raw dict a TOML file would give, so overrides act
 on it before validation; ``builtin_scene`` validates it.
@@ -42,7 +43,7 @@ _SCENES: dict[str, dict] = {
     "paper-box": {
         "name": "paper-box",
         "description": (
-            "Dense powder in the oscillating shear box of spec section 4: W x L x H = "
+            "Dense powder in the oscillating shear box (README.md, docs/results.md): W x L x H = "
             "2.79 x 22.36 x 5.08 cm on 14 x 112 x 26 cells (2 mm; the paper's 1 mm grid is "
             "28 x 224 x 51). The walls y = 0 and "
             "y = L slide along x in antiphase (+v0 / -v0) with a square wave, v0 = 13 cm/s, "

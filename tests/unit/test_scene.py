@@ -87,10 +87,10 @@ def test_to_dict_is_plain():
 def test_paper_box_contents():
     s = builtin_scene("paper-box")
     assert s.box.size == (0.0279, 0.2236, 0.0508)
-    # issue 4: the finest grid that runs in minutes, 2 mm cells (the issue's 14 x 112 x 26)
+    # the finest grid that runs in minutes: 2 mm cells, 14 x 112 x 26 (docs/results.md)
     assert s.grid.cells == (14, 112, 26)
     assert all(1.9e-3 < size / n < 2.1e-3 for size, n in zip(s.box.size, s.grid.cells))
-    # the paper's uncapped viscosity, stepped semi-implicitly (spec section 2, issue 4)
+    # the uncapped viscosity of the model (docs/theory.md), stepped semi-implicitly
     assert isinstance(s.material, PowderMaterial) and s.material.mu_cap is None
     assert s.run.stepper == "semi-implicit" and s.run.adaptive and s.run.pressure == "implicit"
     assert "uncapped" in s.description
