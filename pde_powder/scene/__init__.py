@@ -1,7 +1,13 @@
 """Declarative scenes: frozen dataclasses, TOML I/O, validation and built-ins.
 
+Modules by job: ``classes`` (the dataclasses), ``checks`` and ``validate`` (the one
+validation, ``scene_from_dict``), ``convert`` (``scene_to_dict``), ``toml_io`` (TOML text,
+files, ``--set`` overrides), ``builtins`` (the built-in scenes); ``schema`` gathers the
+names of the first four.
+
 Pure Python (stdlib only): importing this package never imports numpy,
-numba, py-pde, h5py or matplotlib. All quantities are SI.
+numba, py-pde, h5py or matplotlib (``Wall.signal`` imports the waveform rule of
+``pde_powder.physics.waveforms`` when it is called). All quantities are SI.
 """
 
 from .builtins import builtin_scene, builtin_scene_data, builtin_scene_names
