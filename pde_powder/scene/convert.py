@@ -14,6 +14,7 @@ from .validate import scene_from_dict
 
 __all__ = ["scene_from_dict", "scene_to_dict"]
 
+
 def _plain(v: Any) -> Any:
     if isinstance(v, (list, tuple)):
         return [_plain(x) for x in v]

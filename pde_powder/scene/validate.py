@@ -92,7 +92,6 @@ SCHEMA_TABLES: dict[str, tuple[str, ...]] = {
 }
 
 
-
 def _material(value: Any) -> Material:
     m = _table("material", value)
     kind = _choice("material.kind", _required(m, "material", "kind", " (\"powder\" or \"newtonian\")"),
