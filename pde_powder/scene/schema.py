@@ -41,6 +41,7 @@ from .classes import (
     side_axis,
 )
 from .convert import scene_to_dict
+from .errors import SceneError
 from .validate import (
     BOX_KEYS,
     DIAGNOSTICS_KEYS,
@@ -62,7 +63,7 @@ __all__ = [
     "PRECONDITIONER_NAMES", "PRESSURE_TREATMENTS", "STORED_FIELDS", "WALL_KINDS",
     "WALL_SIDE_AXIS", "WALL_SIDES", "WAVEFORMS", "Box", "Diagnostics", "Grid", "Initial",
     "Material", "Model", "NewtonianMaterial", "Plane", "PowderMaterial", "Run", "Scene", "Wall",
-    "Walls", "plane_cell", "plane_cells", "side_axis", "scene_to_dict", "BOX_KEYS",
+    "Walls", "plane_cell", "plane_cells", "side_axis", "scene_to_dict", "SceneError", "BOX_KEYS",
     "DIAGNOSTICS_KEYS", "GRID_KEYS", "INITIAL_KEYS", "MODEL_KEYS", "NEWTONIAN_KEYS",
     "POWDER_KEYS", "RUN_KEYS", "SCHEMA_TABLES", "TOP_KEYS", "WALL_KEYS", "scene_from_dict",
 ]
