@@ -203,8 +203,9 @@ class Initial:
 @dataclass(frozen=True)
 class Run:
     """Time integration: t_end, save_every (at most t_end: validation shortens a longer
-    one to t_end, with a logged note), dt (s; dt None = from stability limits), stepper name, cfl safety factor in (0, 1], adaptive flag,
-    tolerance of adaptive steppers, and the py-pde backend of the stepping loop:
+    one to t_end, with a logged note), dt (s; dt None = from stability limits), stepper
+    name, cfl safety factor in (0, 1], adaptive flag, tolerance of adaptive steppers, and
+    the py-pde backend of the stepping loop:
     "numpy" (default: py-pde's Python loop around our compiled, disk-cached rate,
     so a second run compiles nothing) or "numba" (py-pde jit-compiles the whole
     stepper, about a minute on every run, for tiny grids with many steps).
