@@ -12,27 +12,8 @@ numba, py-pde, h5py or matplotlib (``Wall.signal`` imports the waveform rule of
 
 from .builtins import builtin_scene, builtin_scene_data, builtin_scene_names
 from .errors import SceneError
-from .schema import (
-    WALL_SIDE_AXIS,
-    WALL_SIDES,
-    Box,
-    Diagnostics,
-    Grid,
-    Initial,
-    Material,
-    Model,
-    Plane,
-    NewtonianMaterial,
-    PowderMaterial,
-    Run,
-    Scene,
-    Wall,
-    Walls,
-    plane_cells,
-    scene_from_dict,
-    scene_to_dict,
-    side_axis,
-)
+from . import schema
+from .schema import *  # noqa: F401,F403 - re-export
 from .toml_io import (
     apply_overrides,
     dict_to_toml,
@@ -43,9 +24,7 @@ from .toml_io import (
 )
 
 __all__ = [
-    "SceneError", "Scene", "Box", "Grid", "PowderMaterial", "NewtonianMaterial", "Material",
-    "Wall", "Walls", "Initial", "Run", "Diagnostics", "Model", "Plane", "plane_cells", "WALL_SIDES", "WALL_SIDE_AXIS",
-    "side_axis", "load_scene", "scene_from_dict", "scene_to_dict", "scene_to_toml",
-    "scene_from_toml", "dict_to_toml", "apply_overrides", "builtin_scene_names",
-    "builtin_scene", "builtin_scene_data", "override_strings",
+    *schema.__all__, "load_scene", "scene_to_toml", "scene_from_toml", "dict_to_toml",
+    "apply_overrides", "builtin_scene_names", "builtin_scene", "builtin_scene_data",
+    "override_strings",
 ]

@@ -39,6 +39,16 @@ def _periodic_xz(y_lo: dict, y_hi: dict) -> dict:
     return {"x_lo": p, "x_hi": dict(p), "y_lo": y_lo, "y_hi": y_hi, "z_lo": dict(p), "z_hi": dict(p)}
 
 
+def _glycerin(name: str, description: str, size, cells, walls: dict, periods: int,
+              **extra) -> dict:
+    """A glycerin scene at rest (uniform eps = 1, no gravity) run for ``periods`` periods."""
+    return {"name": name, "description": description, "gravity": [0.0, 0.0, 0.0],
+            "box": {"size": list(size)}, "grid": {"cells": list(cells)},
+            "material": dict(_GLYCERIN), "walls": walls,
+            "initial": {"kind": "uniform", "eps": 1.0},
+            "run": {"t_end": periods * T, "save_every": T / 16}, **extra}
+
+
 _SCENES: dict[str, dict] = {
     "paper-box": {
         "name": "paper-box",
@@ -67,9 +77,8 @@ _SCENES: dict[str, dict] = {
         # a finer interval would cap the steps
         "diagnostics": {"trackers": list(_DEVICE_TRACKERS), "every": T / 16},
     },
-    "glycerin-box": {
-        "name": "glycerin-box",
-        "description": (
+    "glycerin-box": _glycerin(
+        "glycerin-box", (
             "Glycerin (Newtonian, mu = 1.41 Pa s, rho = 1261 kg/m^3, weakly compressible with "
             "c = 2.6 m/s) in the same device and walls as 'paper-box' (the paper's STAR-CCM+ "
             "comparison case), 7 x 56 x 13 cells. Gravity is off: with a flat rigid lid gravity "
@@ -77,35 +86,19 @@ _SCENES: dict[str, dict] = {
             "compressible model it would compress the fluid by g H / c^2 ~ 7 %. Starts at rest "
             "with uniform eps = 1 and runs two periods."
         ),
-        "gravity": [0.0, 0.0, 0.0],
-        "box": {"size": [W, L, H]},
-        "grid": {"cells": [7, 56, 13]},
-        "material": dict(_GLYCERIN),
-        "walls": _device_walls(),
-        "initial": {"kind": "uniform", "eps": 1.0},
-        "run": {"t_end": 2 * T, "save_every": T / 16},
-        "diagnostics": {"trackers": list(_DEVICE_TRACKERS)},
-    },
-    "plates": {
-        "name": "plates",
-        "description": (
+        (W, L, H), (7, 56, 13), _device_walls(), 2,
+        diagnostics={"trackers": list(_DEVICE_TRACKERS)}),
+    "plates": _glycerin(
+        "plates", (
             "Glycerin sheared between the two moving walls only (a 1D check of the wall "
             "forcing): x and z periodic, y = 0 moves at +v0 and y = L at -v0 along x with a "
             "square wave (v0 = 13 cm/s, T = 1.76 s); 224 cells across L = 22.36 cm (1 mm). "
             "No gravity, uniform eps = 1, two periods."
         ),
-        "gravity": [0.0, 0.0, 0.0],
-        "box": {"size": [W, L, H]},
-        "grid": {"cells": [1, 224, 1]},
-        "material": dict(_GLYCERIN),
-        "walls": _periodic_xz(_moving(+V0), _moving(-V0)),
-        "initial": {"kind": "uniform", "eps": 1.0},
-        "run": {"t_end": 2 * T, "save_every": T / 16},
-        "diagnostics": {"trackers": ["mass_drift", "max_speed", "instability_guard"]},
-    },
-    "stokes": {
-        "name": "stokes",
-        "description": (
+        (W, L, H), (1, 224, 1), _periodic_xz(_moving(+V0), _moving(-V0)), 2,
+        diagnostics={"trackers": ["mass_drift", "max_speed", "instability_guard"]}),
+    "stokes": _glycerin(
+        "stokes", (
             "Stokes' second problem: glycerin driven by the wall y = 0 oscillating along x as "
             "v0 cos(2 pi t / T) (v0 = 13 cm/s, T = 1.76 s). The Stokes depth "
             "d = sqrt(2 nu / omega) is about 0.025 m, so the 0.30 m deep domain (more than "
@@ -113,14 +106,8 @@ _SCENES: dict[str, dict] = {
             "periodic, no gravity, uniform eps = 1, five periods so the start-up transient has "
             "decayed. Exact periodic state: v_x = v0 exp(-y/d) cos(omega t - y/d)."
         ),
-        "gravity": [0.0, 0.0, 0.0],
-        "box": {"size": [0.01, 0.30, 0.01]},
-        "grid": {"cells": [1, 120, 1]},
-        "material": dict(_GLYCERIN),
-        "walls": _periodic_xz(_moving(V0, "cosine"), {"kind": "no_slip"}),
-        "initial": {"kind": "uniform", "eps": 1.0},
-        "run": {"t_end": 5 * T, "save_every": T / 16},
-    },
+        (0.01, 0.30, 0.01), (1, 120, 1), _periodic_xz(_moving(V0, "cosine"), {"kind": "no_slip"}),
+        5),
 }
 
 

@@ -15,6 +15,42 @@ from typing import Any, ClassVar, Union
 
 from .errors import SceneError
 
+__all__ = [
+    "WALL_SIDES",
+    "WALL_SIDE_AXIS",
+    "WALL_KINDS",
+    "WAVEFORMS",
+    "MATERIAL_KINDS",
+    "INITIAL_KINDS",
+    "BACKENDS",
+    "PRESSURE_TREATMENTS",
+    "PRECONDITIONER_NAMES",
+    "NONLINEAR_SOLVERS",
+    "DEFAULT_TRACKERS",
+    "STORED_FIELDS",
+    "PLANE_AXES",
+    "PLANE_KEYS",
+    "DEFAULT_GRAVITY",
+    "DEFAULT_GDOT_MIN",
+    "DIRECTION_TOL",
+    "side_axis",
+    "Box",
+    "Grid",
+    "PowderMaterial",
+    "NewtonianMaterial",
+    "Material",
+    "Wall",
+    "Walls",
+    "Initial",
+    "Run",
+    "Model",
+    "Plane",
+    "Diagnostics",
+    "Scene",
+    "plane_cell",
+    "plane_cells",
+]
+
 WALL_SIDES = ("x_lo", "x_hi", "y_lo", "y_hi", "z_lo", "z_hi")
 #: side -> (axis index, upper side?): x_lo = (0, False) ... z_hi = (2, True)
 WALL_SIDE_AXIS = {side: (i // 2, bool(i % 2)) for i, side in enumerate(WALL_SIDES)}

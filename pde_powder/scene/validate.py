@@ -65,6 +65,21 @@ from .errors import SceneError
 
 _logger = logging.getLogger("pde_powder.scene")
 
+__all__ = [
+    "TOP_KEYS",
+    "BOX_KEYS",
+    "GRID_KEYS",
+    "POWDER_KEYS",
+    "NEWTONIAN_KEYS",
+    "WALL_KEYS",
+    "INITIAL_KEYS",
+    "RUN_KEYS",
+    "DIAGNOSTICS_KEYS",
+    "MODEL_KEYS",
+    "SCHEMA_TABLES",
+    "scene_from_dict",
+]
+
 TOP_KEYS = ("name", "description", "box", "grid", "material", "walls", "gravity",
             "initial", "run", "diagnostics", "model")
 BOX_KEYS = ("size",)
