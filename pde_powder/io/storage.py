@@ -30,6 +30,9 @@ import h5py
 import numpy as np
 import pde
 
+from . import atomic
+from .killsafe import KillSafeStorage
+
 AXES = ("x", "y", "z")
 #: stored field -> its rows of the state data (4, nx, ny, nz) and their names
 FIELD_ROWS = {"eps": ((0, "eps"),), "v": ((1, "v_x"), (2, "v_y"), (3, "v_z"))}
@@ -123,13 +126,15 @@ def plane_output(grid: pde.CartesianGrid, planes: Sequence[tuple[int, int, float
 
 
 def open_output(path: str | Path, scene_toml: str, fields=("eps", "v"),
-                planes: PlaneOutput | None = None, append: bool = False) -> pde.FileStorage:
-    """A FileStorage that truncates ``path`` and records the scene, versions, the
-    names of the stored fields and, for a plane file, the planes; with ``append`` it
-    keeps the file's states and attributes and adds to them (a resumed run)."""
+                planes: PlaneOutput | None = None, append: bool = False) -> KillSafeStorage:
+    """A FileStorage that replaces ``path`` when writing starts and records the scene,
+    versions, the names of the stored fields and, for a plane file, the planes; with
+    ``append`` it keeps the file's states and attributes and adds to them (a resumed run).
+    The file survives a hard kill at any moment with every state stored before it (see
+    :mod:`pde_powder.io.killsafe`)."""
     path = Path(path)
     if append:
-        return pde.FileStorage(str(path), write_mode="append")
+        return KillSafeStorage(path, write_mode="append")
     path.parent.mkdir(parents=True, exist_ok=True)
     info = {
         "layout": "state" if planes is None else "planes",
@@ -141,7 +146,7 @@ def open_output(path: str | Path, scene_toml: str, fields=("eps", "v"),
     }
     if planes is not None:
         info.update(planes.info)
-    return pde.FileStorage(str(path), info=info, write_mode="truncate")
+    return KillSafeStorage(path, info=info, write_mode="truncate")
 
 
 def read_output(path: str | Path) -> pde.FileStorage:
@@ -266,16 +271,17 @@ def read_planes(path: str | Path) -> PlaneData:
 
 def mark_output(path: str | Path, meta: dict) -> None:
     """Add attributes (JSON-encoded, as py-pde reads them) to a closed output file,
-    e.g. how and why the run ended."""
-    with h5py.File(str(path), "a") as f:
+    e.g. how and why the run ended (one change a kill cannot half-make)."""
+    with atomic.update(path, keep_spare=False) as f:
         for key, value in meta.items():
             f.attrs[key] = json.dumps(value)
 
 
 def append_state(path: str | Path, data: np.ndarray, t: float) -> None:
     """Append one stored state (``data`` as the file stores it, at time ``t`` in s) to a
-    closed output file: the state of a run interrupted between its stored times."""
-    with h5py.File(str(path), "a") as f:
+    closed output file: the state of a run interrupted between its stored times (one
+    change a kill cannot half-make)."""
+    with atomic.update(path, keep_spare=False) as f:
         n = f["times"].shape[0]
         for name, value in (("times", t), ("data", data)):
             f[name].resize(n + 1, axis=0)
@@ -296,7 +302,7 @@ def write_checkpoint(src: str | Path, dst: str | Path) -> float:
     if src.resolve() == dst.resolve():
         raise OutputLayoutError(f"{dst}: the checkpoint must not overwrite its source")
     dst.parent.mkdir(parents=True, exist_ok=True)
-    with h5py.File(str(src), "r") as fin, h5py.File(str(dst), "w") as fout:
+    with h5py.File(str(src), "r") as fin, atomic.create(dst) as fout:
         times = np.asarray(fin["times"])
         shape = point.data.shape
         # the datasets as py-pde's FileStorage makes them (growable along time, one chunk per

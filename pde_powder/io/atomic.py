@@ -1,0 +1,202 @@
+"""Changes to an HDF5 file that a hard kill (SIGKILL, the OOM killer, a lost node) at any
+moment cannot damage.
+
+HDF5 keeps metadata (chunk indices, object headers, free space) in memory and writes it
+back in place, in no order a reader could rely on, so a file whose writer dies while it
+is open is often unreadable ("bad object header version number"), and so is a file
+killed inside a short open-append-close. Here the file ``path`` is therefore never
+written: every change is made to a second file, ``<path>.next``, which is closed and
+flushed to disk and then renamed over ``path`` (``os.replace``, atomic on POSIX file
+systems). At every moment ``path`` is a closed, complete HDF5 file holding every change
+committed before.
+
+To avoid copying the whole file for every change, the version that a commit replaces is
+kept as ``<path>.spare`` (through a hard link ``<path>.prev`` during the commit). The next
+change starts from the spare: renamed to ``<path>.next``, brought up to date (the states
+appended since, copied as their compressed chunks, and the attributes) and changed. A
+spare is only ever a complete committed version, because a file being changed is always
+named ``.next`` and a ``.next`` left by a kill is deleted, never reused. Supported
+changes: appending rows to the file's datasets and setting attributes (what py-pde's
+FileStorage and :mod:`pde_powder.io.storage` do); anything else found in the spare makes
+it be rebuilt by a copy of ``path``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+#: fsync the changed file before it replaces the output, and the folder after: needed to
+#: survive a power cut or a lost node, not only a killed process
+DURABLE = True
+
+
+def side_files(path: str | Path) -> dict[str, Path]:
+    """The files next to ``path`` that its changes use: ``spare`` (the version before the
+    last change), ``next`` (a change being made), ``prev`` (a commit in progress)."""
+    path = Path(path)
+    return {k: path.with_name(f"{path.name}.{k}") for k in ("spare", "next", "prev")}
+
+
+def tidy(path: str | Path) -> None:
+    """Finish or undo what a killed commit left next to ``path``; ``path`` itself is
+    complete either way (see the module docstring)."""
+    side = side_files(path)
+    if side["next"].exists():  # killed before its commit: the change is not in ``path``
+        side["next"].unlink()
+        side["prev"].unlink(missing_ok=True)
+    elif side["prev"].exists():  # killed after its commit: keep the replaced version
+        os.replace(side["prev"], side["spare"])
+
+
+def remove_side_files(path: str | Path) -> None:
+    """Delete the spare (and leftovers of a killed change) of ``path``."""
+    for p in side_files(path).values():
+        p.unlink(missing_ok=True)
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _same_layout(a: h5py.Dataset, b: h5py.Dataset) -> bool:
+    return (a.shape[1:] == b.shape[1:] and a.dtype == b.dtype and a.chunks == b.chunks
+            and a.maxshape == b.maxshape and a.compression == b.compression
+            and a.compression_opts == b.compression_opts and a.shuffle == b.shuffle)
+
+
+def _rows_chunked(ds: h5py.Dataset) -> bool:
+    return ds.chunks is not None and ds.chunks[0] == 1 and ds.chunks[1:] == ds.shape[1:]
+
+
+def _catch_up(dst: h5py.File, src: h5py.File) -> bool:
+    """Make ``dst`` (an earlier version of ``src``) equal ``src``: append the rows ``src``
+    has beyond it, set its attributes. False when ``dst`` is not such a version."""
+    if set(dst.keys()) != set(src.keys()):
+        return False
+    for name in src:
+        a, b = dst[name], src[name]
+        if not (isinstance(a, h5py.Dataset) and isinstance(b, h5py.Dataset)
+                and a.ndim >= 1 and _same_layout(a, b) and a.shape[0] <= b.shape[0]):
+            return False
+    if "times" in src:
+        n = dst["times"].shape[0]
+        if not np.array_equal(dst["times"][:n], src["times"][:n]):
+            return False
+    for name in src:
+        a, b = dst[name], src[name]
+        n, m = a.shape[0], b.shape[0]
+        if n == m:
+            continue
+        a.resize(m, axis=0)
+        if _rows_chunked(b):
+            zeros = (0,) * (b.ndim - 1)
+            for i in range(n, m):  # the compressed bytes as they are: no recompression
+                mask, raw = b.id.read_direct_chunk((i, *zeros))
+                a.id.write_direct_chunk((i, *zeros), raw, filter_mask=mask)
+        else:
+            a[n:m] = b[n:m]
+    for key in set(dst.attrs) - set(src.attrs):
+        del dst.attrs[key]
+    for key, value in src.attrs.items():
+        if key not in dst.attrs or not _equal(dst.attrs[key], value):
+            dst.attrs[key] = value
+    return True
+
+
+def _equal(a, b) -> bool:
+    try:
+        return type(a) is type(b) and bool(np.array_equal(a, b))
+    except (TypeError, ValueError):
+        return False
+
+
+def _open_next(path: Path, side: dict[str, Path]) -> h5py.File:
+    """``<path>.next`` open for writing, equal to ``path``: the spare brought up to date,
+    or a copy of ``path`` where there is no usable spare."""
+    if side["spare"].exists():
+        os.replace(side["spare"], side["next"])
+        try:
+            # a reader that still has this version open holds a lock: open fails, and a copy
+            # (a new file) leaves the reader's version alone
+            f = h5py.File(side["next"], "a")
+        except OSError:
+            f = None
+        if f is not None:
+            try:
+                with h5py.File(path, "r") as src:
+                    if _catch_up(f, src):
+                        return f
+            except BaseException:
+                f.close()
+                raise
+            f.close()
+        side["next"].unlink()
+    shutil.copyfile(path, side["next"])
+    return h5py.File(side["next"], "a")
+
+
+@contextlib.contextmanager
+def update(path: str | Path, keep_spare: bool = True):
+    """Change the HDF5 file ``path`` so that a kill at any moment leaves it either as it
+    was or with the whole change: yields an open :class:`h5py.File` equal to ``path``; its
+    changes (rows appended, attributes set) replace ``path`` when the block ends without
+    an exception, and are dropped with one. ``keep_spare``: keep the replaced version as
+    ``<path>.spare`` for the next change (False: delete it, for a one-off change)."""
+    path = Path(path)
+    side = side_files(path)
+    tidy(path)
+    f = _open_next(path, side)
+    try:
+        yield f
+    except BaseException:
+        f.close()
+        side["next"].unlink(missing_ok=True)
+        raise
+    f.close()
+    _commit(path, side, keep_spare)
+
+
+def _commit(path: Path, side: dict[str, Path], keep_spare: bool) -> None:
+    if DURABLE:
+        _fsync(side["next"])
+    kept = False
+    if keep_spare:
+        try:
+            os.link(path, side["prev"])
+            kept = True
+        except OSError:  # a file system without hard links: the next change copies
+            pass
+    os.replace(side["next"], path)  # the commit
+    if kept:
+        os.replace(side["prev"], side["spare"])
+    if DURABLE:
+        _fsync(path.parent)
+
+
+@contextlib.contextmanager
+def create(path: str | Path):
+    """Write a new HDF5 file ``path`` (replacing any file there, and its spare) so that a
+    kill leaves either the old file or the whole new one: yields an h5py.File opened "w"
+    on ``<path>.next``, renamed to ``path`` when the block ends without an exception."""
+    path = Path(path)
+    side = side_files(path)
+    remove_side_files(path)
+    f = h5py.File(side["next"], "w")
+    try:
+        yield f
+    except BaseException:
+        f.close()
+        side["next"].unlink(missing_ok=True)
+        raise
+    f.close()
+    _commit(path, side, keep_spare=False)
