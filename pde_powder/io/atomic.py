@@ -81,19 +81,20 @@ def _rows_chunked(ds: h5py.Dataset) -> bool:
 def _catch_up(dst: h5py.File, src: h5py.File) -> bool:
     """Make ``dst`` (an earlier version of ``src``) equal ``src``: append the rows ``src``
     has beyond it, set its attributes. False when ``dst`` is not such a version."""
-    if set(dst.keys()) != set(src.keys()):
+    names = list(src)
+    if sorted(dst) != sorted(names):
         return False
-    for name in src:
-        a, b = dst[name], src[name]
+    pairs = [(dst[name], src[name]) for name in names]
+    for a, b in pairs:
         if not (isinstance(a, h5py.Dataset) and isinstance(b, h5py.Dataset)
                 and a.ndim >= 1 and _same_layout(a, b) and a.shape[0] <= b.shape[0]):
             return False
-    if "times" in src:
-        n = dst["times"].shape[0]
-        if not np.array_equal(dst["times"][:n], src["times"][:n]):
+    if "times" in names:
+        a, b = pairs[names.index("times")]
+        n = a.shape[0]
+        if not np.array_equal(a[:n], b[:n]):
             return False
-    for name in src:
-        a, b = dst[name], src[name]
+    for a, b in pairs:
         n, m = a.shape[0], b.shape[0]
         if n == m:
             continue
@@ -105,10 +106,11 @@ def _catch_up(dst: h5py.File, src: h5py.File) -> bool:
                 a.id.write_direct_chunk((i, *zeros), raw, filter_mask=mask)
         else:
             a[n:m] = b[n:m]
-    for key in set(dst.attrs) - set(src.attrs):
+    old, new = dict(dst.attrs.items()), dict(src.attrs.items())
+    for key in set(old) - set(new):
         del dst.attrs[key]
-    for key, value in src.attrs.items():
-        if key not in dst.attrs or not _equal(dst.attrs[key], value):
+    for key, value in new.items():
+        if key not in old or not _equal(old[key], value):
             dst.attrs[key] = value
     return True
 

@@ -1,0 +1,293 @@
+"""An output file survives SIGKILL at any moment: it opens (h5py, plain py-pde, our
+readers), holds every state stored before the kill, bitwise, and a run continues from it.
+
+A driver subprocess writes states through ``open_output`` as Simulation does and forks a
+writer per case that is killed with SIGKILL: (1) at every step of one change of the file
+(every file-system call and HDF5 call it makes, counted in a dry run), for a stored state,
+for the end of the writing and for the attributes written after the run; (2) at seeded
+random moments while it stores 2 mm glycerin-box states back to back, so the kills land
+inside HDF5's and the kernel's writes. The expected states are known independently: state
+k is ``default_rng(k).random(shape)`` at t = 0.1 k. A real run (the CLI) is killed too and
+resumed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pde
+import pytest
+
+from pde_powder.io import open_output, read_resume_point
+from pde_powder.scene import load_scene, scene_to_toml
+from pde_powder.simulation import Simulation
+
+REPO = Path(__file__).resolve().parents[2]
+SMALL = [4, 16, 6]
+LARGE = [14, 112, 26]  # glycerin-box at 2 mm
+N_STATES = 5
+
+DRIVER = r'''
+import json, os, random, signal, sys, time
+import numpy as np, pde, h5py, shutil
+from pde_powder.io import open_output, mark_output, atomic
+from pde_powder.scene import load_scene, scene_to_toml
+
+args = json.loads(sys.argv[1])
+cells = args["cells"]
+toml = scene_to_toml(load_scene("glycerin-box", [f"grid.cells={cells}"]))
+grid = pde.CartesianGrid([(0, 1)] * 3, cells)
+shape = (4, *cells)
+
+def state(k):
+    d = np.random.default_rng(k).random(shape)
+    return pde.FieldCollection([pde.ScalarField(grid, d[0]), pde.VectorField(grid, d[1:])])
+
+EVENTS = [(os, "replace"), (os, "link"), (os, "unlink"), (shutil, "copyfile"),
+          (atomic, "_fsync"), (atomic, "_catch_up"), (h5py.File, "close"),
+          (h5py.Dataset, "resize"), (h5py.Dataset, "__setitem__"),
+          (h5py.AttributeManager, "__setitem__")]
+count = [0]
+armed = [False]
+
+def hook(kill_at):
+    for owner, name in EVENTS:
+        real = getattr(owner, name)
+        def wrapped(*a, _real=real, **k):
+            if armed[0]:
+                count[0] += 1
+                if count[0] == kill_at:
+                    os.kill(os.getpid(), signal.SIGKILL)
+            return _real(*a, **k)
+        setattr(owner, name, wrapped)
+
+def write(path, log, target, n_states, endless=False):
+    """Store states as Simulation does; ``target`` names the change that is armed."""
+    fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND)
+    st = open_output(path, toml)
+    k = 0
+    while endless or k < n_states:
+        armed[0] = target == f"append {k}"
+        if k == 0:
+            st.start_writing(state(0))
+        st.append(state(k), 0.1 * k)
+        armed[0] = False
+        os.write(fd, f"{k}\n".encode())
+        k += 1
+    armed[0] = target == "end_writing"
+    st.end_writing()
+    st.close()
+    armed[0] = target == "mark_output"
+    mark_output(path, {"stop_reason": "finished"})
+    armed[0] = False
+    os.write(fd, b"marked\n")
+    if target == "resume":
+        armed[0] = True
+        st = open_output(path, toml, append=True)
+        st.start_writing(state(0))
+        st.append(state(n_states), 0.1 * n_states)
+        armed[0] = False
+        os.write(fd, f"{n_states}\n".encode())
+
+def fork(fn, *a):
+    pid = os.fork()
+    if pid == 0:
+        try:
+            fn(*a)
+        finally:
+            os._exit(0)
+    return pid
+
+out = args["dir"]
+cases = []
+if args["mode"] == "steps":
+    for target in args["targets"]:
+        # dry run: the number of events inside the armed change
+        d = os.path.join(out, "dry")
+        os.makedirs(d, exist_ok=True)
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:
+            hook(0)
+            write(os.path.join(d, "o.h5"), os.path.join(d, "log"), target, args["n"])
+            os.write(w, str(count[0]).encode())
+            os._exit(0)
+        os.waitpid(pid, 0)
+        os.close(w)
+        n_events = int(os.read(r, 100))
+        shutil.rmtree(d)
+        for kill_at in range(1, n_events + 1):
+            d = os.path.join(out, f"{target.replace(' ', '_')}-{kill_at}")
+            os.makedirs(d)
+            pid = os.fork()
+            if pid == 0:
+                hook(kill_at)
+                write(os.path.join(d, "o.h5"), os.path.join(d, "log"), target, args["n"])
+                os._exit(3)  # not killed: the hook missed
+            _, status = os.waitpid(pid, 0)
+            cases.append({"dir": d, "target": target, "kill_at": kill_at,
+                          "killed": os.WIFSIGNALED(status) and os.WTERMSIG(status) == 9})
+else:
+    rnd = random.Random(args["seed"])
+    for i in range(args["kills"]):
+        d = os.path.join(out, f"random-{i}")
+        os.makedirs(d)
+        log = os.path.join(d, "log")
+        pid = fork(write, os.path.join(d, "o.h5"), log, "", 0, True)
+        while not (os.path.exists(log) and os.path.getsize(log) > 0):
+            time.sleep(0.002)
+        delay = rnd.uniform(0.0, args["window_s"])
+        time.sleep(delay)
+        os.kill(pid, signal.SIGKILL)
+        _, status = os.waitpid(pid, 0)
+        cases.append({"dir": d, "target": "random", "delay_s": delay,
+                      "killed": os.WIFSIGNALED(status) and os.WTERMSIG(status) == 9})
+print(json.dumps(cases))
+'''
+
+
+def _env():
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    return env
+
+
+def _drive(tmp_path, **args):
+    args["dir"] = str(tmp_path)
+    res = subprocess.run([sys.executable, "-c", DRIVER, json.dumps(args)], capture_output=True,
+                         text=True, env=_env(), timeout=300)
+    assert res.returncode == 0, res.stderr
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def _expected(k, cells):
+    return np.random.default_rng(k).random((4, *cells))
+
+
+def _check(case, cells):
+    """The file of a killed writer holds the states it stored, readable every way; returns
+    the number of states."""
+    path = Path(case["dir"]) / "o.h5"
+    lines = (Path(case["dir"]) / "log").read_text().split()
+    logged = [int(s) for s in lines if s != "marked"]
+    n_logged = len(logged)  # states whose append had returned when the writer died
+    assert case["killed"], case
+    if not path.exists():  # killed while the first change created it
+        assert n_logged == 0
+        return 0
+    with h5py.File(path, "r") as f:
+        n = len(f["times"])
+        assert f["data"].shape[0] == n
+        if "data_length" in f.attrs:
+            assert json.loads(f.attrs["data_length"]) == n
+    # the state being appended at the kill may be in the file or not; no other may be missing
+    assert n_logged <= n <= n_logged + 1, (case, n, n_logged)
+    st = pde.FileStorage(str(path), write_mode="readonly")
+    try:
+        assert len(st) == n
+        np.testing.assert_array_equal(np.asarray(st.times), 0.1 * np.arange(n))
+        for k in range(n):
+            np.testing.assert_array_equal(st.data[k], _expected(k, cells))
+        if n:
+            assert st[n - 1].grid.shape == tuple(cells)
+        assert "scene_toml" in st.info
+        if "marked" in lines:
+            assert st.info["stop_reason"] == "finished"
+    finally:
+        st.close()
+    if n:
+        point = read_resume_point(path)
+        np.testing.assert_array_equal(point.data, _expected(n - 1, cells))
+    return n
+
+
+def _resume(path, n, cells):
+    """Continue a killed file as a resumed run does: the next state is appended."""
+    grid = pde.CartesianGrid([(0, 1)] * 3, cells)
+    d = _expected(n, cells)
+    fc = pde.FieldCollection([pde.ScalarField(grid, d[0]), pde.VectorField(grid, d[1:])])
+    st = open_output(path, "", append=True)
+    st.start_writing(fc)
+    st.append(fc, 0.1 * n)
+    st.end_writing()
+    st.close()
+    with h5py.File(path, "r") as f:
+        np.testing.assert_array_equal(f["times"][:], 0.1 * np.arange(n + 1))
+        np.testing.assert_array_equal(f["data"][n], d)
+    assert sorted(p.name for p in path.parent.iterdir()) == ["log", "o.h5"]  # tidied
+
+
+def test_kill_at_every_step_of_a_change(tmp_path):
+    targets = ["append 0", "append 3", "end_writing", "mark_output", "resume"]
+    cases = _drive(tmp_path, mode="steps", cells=SMALL, n=N_STATES, targets=targets)
+    assert {c["target"] for c in cases} == set(targets)
+    assert len(cases) > 5 * len(targets)  # every change makes many calls
+    for case in cases:
+        n = _check(case, SMALL)
+        if case["target"] in ("end_writing", "mark_output"):
+            assert n == N_STATES
+        if case["target"] == "resume":
+            assert n in (N_STATES, N_STATES + 1)
+    # a file killed inside its first append has no state: nothing to resume from, still valid
+    for case in cases[::3]:
+        path = Path(case["dir"]) / "o.h5"
+        if not path.exists():
+            continue
+        with h5py.File(path, "r") as f:
+            n = len(f["times"])
+        if n:
+            _resume(path, n, SMALL)
+
+
+def test_kill_at_random_moments_of_large_writes(tmp_path):
+    cases = _drive(tmp_path, mode="random", cells=LARGE, seed=18, kills=6, window_s=0.6)
+    counts = [_check(case, LARGE) for case in cases]
+    assert max(counts) >= 2  # the kills fell after some stored states
+    _resume(Path(cases[0]["dir"]) / "o.h5", counts[0], LARGE)
+
+
+def test_killed_run_resumes(tmp_path):
+    # a real run of the CLI, killed with SIGKILL after some stored states, continues with
+    # --resume to the states of the unbroken run
+    opts = [f"grid.cells={SMALL}", "run.t_end=0.4", "run.save_every=0.01",
+            "run.adaptive=false", "run.dt=0.0025"]
+    scene = load_scene("glycerin-box", opts)
+    whole = tmp_path / "whole.h5"
+    Simulation(scene, whole, progress=False).run()  # also compiles for the subprocess
+    out = tmp_path / "killed.h5"
+    cmd = [sys.executable, "-m", "pde_powder.cli", "run", "glycerin-box", "--quiet",
+           "--out", str(out)] + sum((["--set", o] for o in opts), [])
+    proc = subprocess.Popen(cmd, env=_env(), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    t0 = time.monotonic()
+    stored = 0
+    while stored < 8 and proc.poll() is None and time.monotonic() - t0 < 120:
+        time.sleep(0.05)
+        try:
+            stored = len(pde.FileStorage(str(out), write_mode="readonly"))
+        except (OSError, KeyError):
+            stored = 0
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "the run ended before it was killed"
+    st = pde.FileStorage(str(out), write_mode="readonly")
+    n = len(st)
+    assert n >= 8
+    ref = pde.FileStorage(str(whole), write_mode="readonly")
+    np.testing.assert_array_equal(np.asarray(st.times), np.asarray(ref.times)[:n])
+    np.testing.assert_array_equal(np.asarray(st.data), np.asarray(ref.data)[:n])
+    st.close()
+    Simulation(scene, out, progress=False, resume=True).run()
+    st = pde.FileStorage(str(out), write_mode="readonly")
+    np.testing.assert_allclose(np.asarray(st.times), np.asarray(ref.times), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(st.data), np.asarray(ref.data), rtol=0, atol=1e-12)
+    assert st.info["successful"]
+    st.close(), ref.close()
