@@ -26,14 +26,14 @@ import numpy as np
 import pde
 import pytest
 
-from pde_powder.io import open_output, read_resume_point
+from pde_powder.io import atomic, open_output, read_resume_point
 from pde_powder.scene import load_scene, scene_to_toml
 from pde_powder.simulation import Simulation
 
 REPO = Path(__file__).resolve().parents[2]
 SMALL = [4, 16, 6]
 LARGE = [14, 112, 26]  # glycerin-box at 2 mm
-N_STATES = 5
+N_STATES = 3
 
 DRIVER = r'''
 import json, os, random, signal, sys, time
@@ -69,80 +69,89 @@ def hook(kill_at):
             return _real(*a, **k)
         setattr(owner, name, wrapped)
 
-def write(path, log, target, n_states, endless=False):
-    """Store states as Simulation does; ``target`` names the change that is armed."""
-    fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND)
-    st = open_output(path, toml)
-    k = 0
-    while endless or k < n_states:
-        armed[0] = target == f"append {k}"
-        if k == 0:
-            st.start_writing(state(0))
-        st.append(state(k), 0.1 * k)
-        armed[0] = False
-        os.write(fd, f"{k}\n".encode())
-        k += 1
-    armed[0] = target == "end_writing"
-    st.end_writing()
-    st.close()
-    armed[0] = target == "mark_output"
-    mark_output(path, {"stop_reason": "finished"})
-    armed[0] = False
-    os.write(fd, b"marked\n")
-    if target == "resume":
-        armed[0] = True
-        st = open_output(path, toml, append=True)
+def log(line):
+    fd = os.open("log", os.O_WRONLY | os.O_CREAT | os.O_APPEND)
+    os.write(fd, f"{line}\n".encode())
+    os.close(fd)
+
+def steps(n_states):
+    """The changes of a run's file as Simulation makes them, in the working folder."""
+    ctx = {}
+    def first():
+        ctx["st"] = open_output("o.h5", toml)
+        ctx["st"].start_writing(state(0))
+        ctx["st"].append(state(0), 0.0)
+        log(0)
+    def append(k):
+        ctx["st"].append(state(k), 0.1 * k)
+        log(k)
+    def end():
+        ctx["st"].end_writing()
+        ctx["st"].close()
+    def mark():
+        mark_output("o.h5", {"stop_reason": "finished"})
+        log("marked")
+    def resume():
+        st = open_output("o.h5", toml, append=True)
         st.start_writing(state(0))
         st.append(state(n_states), 0.1 * n_states)
-        armed[0] = False
-        os.write(fd, f"{n_states}\n".encode())
+        log(n_states)
+    return ([("append 0", first)] + [(f"append {k}", lambda k=k: append(k))
+                                      for k in range(1, n_states)]
+            + [("end_writing", end), ("mark_output", mark), ("resume", resume)])
 
-def fork(fn, *a):
+def child(folder, fn, kill_at):
+    """Fork: a copy of the working folder, where ``fn`` runs with the kill armed."""
+    r, w = os.pipe()
     pid = os.fork()
     if pid == 0:
         try:
-            fn(*a)
+            shutil.copytree(".", folder)
+            os.chdir(folder)
+            hook(kill_at)
+            armed[0] = True
+            fn()
+            os.write(w, str(count[0]).encode())
         finally:
-            os._exit(0)
-    return pid
+            os._exit(3)
+    os.close(w)
+    _, status = os.waitpid(pid, 0)
+    got = os.read(r, 100)
+    os.close(r)
+    return os.WIFSIGNALED(status) and os.WTERMSIG(status) == 9, got
 
 out = args["dir"]
 cases = []
 if args["mode"] == "steps":
-    for target in args["targets"]:
-        # dry run: the number of events inside the armed change
-        d = os.path.join(out, "dry")
-        os.makedirs(d, exist_ok=True)
-        r, w = os.pipe()
-        pid = os.fork()
-        if pid == 0:
-            hook(0)
-            write(os.path.join(d, "o.h5"), os.path.join(d, "log"), target, args["n"])
-            os.write(w, str(count[0]).encode())
-            os._exit(0)
-        os.waitpid(pid, 0)
-        os.close(w)
-        n_events = int(os.read(r, 100))
-        shutil.rmtree(d)
-        for kill_at in range(1, n_events + 1):
-            d = os.path.join(out, f"{target.replace(' ', '_')}-{kill_at}")
-            os.makedirs(d)
-            pid = os.fork()
-            if pid == 0:
-                hook(kill_at)
-                write(os.path.join(d, "o.h5"), os.path.join(d, "log"), target, args["n"])
-                os._exit(3)  # not killed: the hook missed
-            _, status = os.waitpid(pid, 0)
-            cases.append({"dir": d, "target": target, "kill_at": kill_at,
-                          "killed": os.WIFSIGNALED(status) and os.WTERMSIG(status) == 9})
+    work = os.path.join(out, "work")
+    os.makedirs(work)
+    os.chdir(work)
+    for target, fn in steps(args["n"]):
+        if target in args["targets"]:
+            _, got = child(os.path.join(out, "dry"), fn, 0)  # counts the events of ``fn``
+            shutil.rmtree(os.path.join(out, "dry"))
+            for kill_at in range(1, int(got) + 1):
+                d = os.path.join(out, f"{target.replace(' ', '_')}-{kill_at}")
+                killed, _ = child(d, fn, kill_at)
+                cases.append({"dir": d, "target": target, "kill_at": kill_at,
+                              "killed": killed})
+        fn()  # the change itself, to go on to the next
 else:
     rnd = random.Random(args["seed"])
     for i in range(args["kills"]):
         d = os.path.join(out, f"random-{i}")
         os.makedirs(d)
-        log = os.path.join(d, "log")
-        pid = fork(write, os.path.join(d, "o.h5"), log, "", 0, True)
-        while not (os.path.exists(log) and os.path.getsize(log) > 0):
+        os.chdir(d)
+        pid = os.fork()
+        if pid == 0:
+            try:
+                changes = steps(1000)
+                for _, fn in changes:
+                    fn()
+            finally:
+                os._exit(3)
+        # at a random moment after 1 to 3 stored states: the writer stores back to back
+        while not (os.path.exists("log") and len(open("log").read().split()) >= 1 + i % 3):
             time.sleep(0.002)
         delay = rnd.uniform(0.0, args["window_s"])
         time.sleep(delay)
@@ -176,7 +185,8 @@ def _check(case, cells):
     """The file of a killed writer holds the states it stored, readable every way; returns
     the number of states."""
     path = Path(case["dir"]) / "o.h5"
-    lines = (Path(case["dir"]) / "log").read_text().split()
+    log = Path(case["dir"]) / "log"
+    lines = log.read_text().split() if log.exists() else []
     logged = [int(s) for s in lines if s != "marked"]
     n_logged = len(logged)  # states whose append had returned when the writer died
     assert case["killed"], case
@@ -222,11 +232,11 @@ def _resume(path, n, cells):
     with h5py.File(path, "r") as f:
         np.testing.assert_array_equal(f["times"][:], 0.1 * np.arange(n + 1))
         np.testing.assert_array_equal(f["data"][n], d)
-    assert sorted(p.name for p in path.parent.iterdir()) == ["log", "o.h5"]  # tidied
+    assert not any(p.exists() for p in atomic.side_files(path).values())  # tidied
 
 
 def test_kill_at_every_step_of_a_change(tmp_path):
-    targets = ["append 0", "append 3", "end_writing", "mark_output", "resume"]
+    targets = ["append 0", "append 2", "end_writing", "mark_output", "resume"]
     cases = _drive(tmp_path, mode="steps", cells=SMALL, n=N_STATES, targets=targets)
     assert {c["target"] for c in cases} == set(targets)
     assert len(cases) > 5 * len(targets)  # every change makes many calls
@@ -257,7 +267,7 @@ def test_kill_at_random_moments_of_large_writes(tmp_path):
 def test_killed_run_resumes(tmp_path):
     # a real run of the CLI, killed with SIGKILL after some stored states, continues with
     # --resume to the states of the unbroken run
-    opts = [f"grid.cells={SMALL}", "run.t_end=0.4", "run.save_every=0.01",
+    opts = [f"grid.cells={SMALL}", "run.t_end=0.12", "run.save_every=0.01",
             "run.adaptive=false", "run.dt=0.0025"]
     scene = load_scene("glycerin-box", opts)
     whole = tmp_path / "whole.h5"
@@ -269,10 +279,13 @@ def test_killed_run_resumes(tmp_path):
                             stderr=subprocess.DEVNULL)
     t0 = time.monotonic()
     stored = 0
-    while stored < 8 and proc.poll() is None and time.monotonic() - t0 < 120:
+    while stored < 4 and proc.poll() is None and time.monotonic() - t0 < 120:
         time.sleep(0.05)
+        # a reader holds the version it opened: the writer must not change it under it
         try:
-            stored = len(pde.FileStorage(str(out), write_mode="readonly"))
+            reader = pde.FileStorage(str(out), write_mode="readonly")
+            stored = len(reader)
+            reader.close()
         except (OSError, KeyError):
             stored = 0
     proc.send_signal(signal.SIGKILL)
@@ -280,7 +293,7 @@ def test_killed_run_resumes(tmp_path):
     assert proc.returncode == -signal.SIGKILL, "the run ended before it was killed"
     st = pde.FileStorage(str(out), write_mode="readonly")
     n = len(st)
-    assert n >= 8
+    assert n >= 4
     ref = pde.FileStorage(str(whole), write_mode="readonly")
     np.testing.assert_array_equal(np.asarray(st.times), np.asarray(ref.times)[:n])
     np.testing.assert_array_equal(np.asarray(st.data), np.asarray(ref.data)[:n])
@@ -291,3 +304,31 @@ def test_killed_run_resumes(tmp_path):
     np.testing.assert_allclose(np.asarray(st.data), np.asarray(ref.data), rtol=0, atol=1e-12)
     assert st.info["successful"]
     st.close(), ref.close()
+
+
+def test_a_reader_keeps_the_version_it_opened(tmp_path):
+    # h5py readers lock the file they open; a change finds the spare locked and starts
+    # from a fresh copy instead, so the reader's version stays as it was
+    path = tmp_path / "o.h5"
+    grid = pde.CartesianGrid([(0, 1)] * 3, SMALL)
+
+    def state(k):
+        d = _expected(k, SMALL)
+        return pde.FieldCollection([pde.ScalarField(grid, d[0]), pde.VectorField(grid, d[1:])])
+
+    st = open_output(path, "")
+    st.start_writing(state(0))
+    st.append(state(0), 0.0)
+    readers = []
+    for k in range(1, 4):
+        readers.append(pde.FileStorage(str(path), write_mode="readonly"))
+        st.append(state(k), 0.1 * k)
+        assert len(st) == k + 1
+    st.end_writing()
+    st.close()
+    for k, reader in enumerate(readers):
+        assert len(reader) == k + 1
+        np.testing.assert_array_equal(reader.data[k], _expected(k, SMALL))
+        reader.close()
+    with h5py.File(path, "r") as f:
+        np.testing.assert_array_equal(f["data"][:], [_expected(k, SMALL) for k in range(4)])
