@@ -136,11 +136,14 @@ def _open_next(path: Path, side: dict[str, Path]) -> h5py.File:
         if f is not None:
             try:
                 with h5py.File(path, "r") as src:
-                    if _catch_up(f, src):
-                        return f
+                    ok = _catch_up(f, src)
+            except Exception:  # e.g. a spare damaged by a kill outside these changes
+                ok = False
             except BaseException:
                 f.close()
                 raise
+            if ok:
+                return f
             f.close()
         side["next"].unlink()
     shutil.copyfile(path, side["next"])

@@ -332,3 +332,38 @@ def test_a_reader_keeps_the_version_it_opened(tmp_path):
         reader.close()
     with h5py.File(path, "r") as f:
         np.testing.assert_array_equal(f["data"][:], [_expected(k, SMALL) for k in range(4)])
+
+
+@pytest.mark.parametrize("spare", ["damaged", "of another run", "ahead of the file"])
+def test_a_spare_that_is_not_an_earlier_version_is_replaced(tmp_path, spare):
+    # the spare is only trusted as an earlier version of the output; anything else (bytes
+    # overwritten, another run's file, a state the output lacks) is dropped for a copy
+    path = tmp_path / "o.h5"
+    grid = pde.CartesianGrid([(0, 1)] * 3, SMALL)
+
+    def state(k):
+        d = _expected(k, SMALL)
+        return pde.FieldCollection([pde.ScalarField(grid, d[0]), pde.VectorField(grid, d[1:])])
+
+    st = open_output(path, "")
+    st.start_writing(state(0))
+    for k in range(3):
+        st.append(state(k), 0.1 * k)
+    side = atomic.side_files(path)["spare"]
+    if spare == "damaged":
+        with open(side, "r+b") as f:
+            f.seek(0)
+            f.write(b"\0" * 4096)
+    elif spare == "of another run":
+        with h5py.File(side, "a") as f:
+            f["times"][1] = 7.0
+    else:
+        with h5py.File(side, "a") as f:
+            for name in ("times", "data"):
+                f[name].resize(5, axis=0)
+    st.append(state(3), 0.1 * 3)
+    st.end_writing()
+    st.close()
+    with h5py.File(path, "r") as f:
+        np.testing.assert_array_equal(f["times"][:], 0.1 * np.arange(4))
+        np.testing.assert_array_equal(f["data"][:], [_expected(k, SMALL) for k in range(4)])
