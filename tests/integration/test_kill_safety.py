@@ -291,7 +291,7 @@ def test_killed_run_resumes(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert proc.returncode == -signal.SIGKILL, "the run ended before it was killed"
-    st = pde.FileStorage(str(out), write_mode="readonly")
+    st = pde.FileStorage(str(out), write_mode="read_only")  # as the README reads a file
     n = len(st)
     assert n >= 4
     ref = pde.FileStorage(str(whole), write_mode="readonly")
