@@ -29,6 +29,7 @@ import pytest
 from pde_powder.io import atomic, open_output, read_resume_point
 from pde_powder.scene import load_scene, scene_to_toml
 from pde_powder.simulation import Simulation
+from pde_powder.viz import load_run
 
 REPO = Path(__file__).resolve().parents[2]
 SMALL = [4, 16, 6]
@@ -216,6 +217,8 @@ def _check(case, cells):
     if n:
         point = read_resume_point(path)
         np.testing.assert_array_equal(point.data, _expected(n - 1, cells))
+        run = load_run(path)
+        np.testing.assert_array_equal(run.v[-1], _expected(n - 1, cells)[1:])
     return n
 
 
@@ -367,3 +370,33 @@ def test_a_spare_that_is_not_an_earlier_version_is_replaced(tmp_path, spare):
     with h5py.File(path, "r") as f:
         np.testing.assert_array_equal(f["times"][:], 0.1 * np.arange(4))
         np.testing.assert_array_equal(f["data"][:], [_expected(k, SMALL) for k in range(4)])
+
+
+def test_a_plane_file_reads_between_stored_states(tmp_path):
+    # between two stored states the file is closed and complete (what a kill there leaves):
+    # a plane file reads with read_planes and plain py-pde before its writing ends
+    from pde_powder.io import plane_output, read_planes
+
+    grid = pde.CartesianGrid([(0, 1)] * 3, SMALL)
+    planes = plane_output(grid, [(2, 1, 0.25), (2, 4, 0.75)])
+    path = tmp_path / "p.h5"
+    st = open_output(path, "", planes=planes)
+    for k in range(3):
+        d = _expected(k, SMALL)
+        fc = pde.FieldCollection([pde.ScalarField(grid, d[0]), pde.VectorField(grid, d[1:])])
+        stored = planes.transformation(fc, 0.1 * k)
+        if k == 0:
+            st.start_writing(stored)
+        st.append(stored, 0.1 * k)
+    pd = read_planes(path)  # the writing has not ended
+    np.testing.assert_array_equal(pd.times, 0.1 * np.arange(3))
+    for k in range(3):
+        d = _expected(k, SMALL)
+        for plane, index in zip(pd.planes, (1, 4)):
+            np.testing.assert_array_equal(plane.eps[k], d[0][:, :, index])
+            np.testing.assert_array_equal(plane.v[k], d[1:][:, :, :, index])
+    plain = pde.FileStorage(str(path), write_mode="readonly")
+    assert len(plain) == 3 and plain[2][0].label == "eps@z1"
+    plain.close()
+    st.end_writing()
+    st.close()
