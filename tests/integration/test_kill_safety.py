@@ -8,7 +8,7 @@ for the end of the writing and for the attributes written after the run; (2) at 
 random moments while it stores 2 mm glycerin-box states back to back, so the kills land
 inside HDF5's and the kernel's writes. The expected states are known independently: state
 k is ``default_rng(k).random(shape)`` at t = 0.1 k. A real run (the CLI) is killed too and
-resumed.
+resumed. The control: the same random kills leave py-pde's own FileStorage unreadable.
 """
 
 from __future__ import annotations
@@ -146,8 +146,13 @@ else:
         pid = os.fork()
         if pid == 0:
             try:
-                changes = steps(1000)
-                for _, fn in changes:
+                if args.get("storage") == "py-pde":  # the control: py-pde's own FileStorage
+                    st = pde.FileStorage("o.h5", write_mode="truncate", info={"scene_toml": toml})
+                    st.start_writing(state(0))
+                    for k in range(1000):
+                        st.append(state(k), 0.1 * k)
+                        log(k)
+                for _, fn in steps(1000):
                     fn()
             finally:
                 os._exit(3)
@@ -265,6 +270,22 @@ def test_kill_at_random_moments_of_large_writes(tmp_path):
     counts = [_check(case, LARGE) for case in cases]
     assert max(counts) >= 2  # the kills fell after some stored states
     _resume(Path(cases[0]["dir"]) / "o.h5", counts[0], LARGE)
+
+
+def test_the_kills_break_py_pdes_own_file_storage(tmp_path):
+    # the control: py-pde's FileStorage keeps the file open while it writes; the same kills
+    # leave files that do not open
+    cases = _drive(tmp_path, mode="random", cells=LARGE, seed=18, kills=3, window_s=0.6,
+                   storage="py-pde")
+    unreadable = 0
+    for case in cases:
+        assert case["killed"]
+        try:
+            with h5py.File(Path(case["dir"]) / "o.h5", "r") as f:
+                len(f["times"])
+        except OSError:
+            unreadable += 1
+    assert unreadable >= 1, unreadable
 
 
 def test_killed_run_resumes(tmp_path):
