@@ -6,7 +6,7 @@ The algorithm, its left preconditioning and its stopping rule are those of
 residual estimate ``ptol``, which is adapted at every restart so that the true residual
 ``|b - A x| <= rtol |b|`` is met). What differs is the orthogonalisation: scipy runs
 modified Gram-Schmidt as one numpy call per basis vector, each allocating a temporary,
-which on the paper's 1 mm grid (0.96 M unknowns) took 42 % of the run. Here classical
+which on the paper's 1 mm grid (0.96 M unknowns) takes 42 % of the run. Here classical
 Gram-Schmidt projects against the whole basis in two fused passes (all the dot products
 in one sweep, the subtraction and the new norm in the next), with a second pass only under
 severe cancellation (see :data:`REORTHOGONALISE`), and the sweeps run on numba's threads.
@@ -23,10 +23,10 @@ import numpy as np
 from scipy.linalg import get_lapack_funcs
 
 _BLOCKS = 64  # partial sums per dot-product sweep (more than the threads, for balance)
-#: a second Gram-Schmidt pass when the first left less than this share of the norm. The
-#: classical DGKS ratio 1/sqrt(2) triggered the second pass at almost every iteration on
+#: a second Gram-Schmidt pass when the first leaves less than this share of the norm. The
+#: classical DGKS ratio 1/sqrt(2) triggers the second pass at almost every iteration on
 #: the 1 mm paper box (GMRES shrinks the new direction a lot when it converges fast) and
-#: cost 20 % of the run for identical iteration counts; the accepted solution does not
+#: costs 20 % of the run for identical iteration counts; the accepted solution does not
 #: depend on it (every cycle ends with the true residual), so only severe cancellation,
 #: where the new direction would be noise, is projected again
 REORTHOGONALISE = 1e-3
@@ -50,8 +50,8 @@ def basis_dots(basis, m, w, out):
         lo, hi = _block(blk, n)
         w_blk = w[lo:hi]
         for k in range(m):
-            # a 1D slice per basis vector: indexing basis[k, i] in the loop kept it from
-            # being vectorised (5x slower on the 1 mm grid, session 9)
+            # a 1D slice per basis vector: indexing basis[k, i] in the loop keeps it from
+            # being vectorised (5x slower on the 1 mm grid)
             b_blk = basis[k, lo:hi]
             s = 0.0
             for i in range(hi - lo):
@@ -69,30 +69,15 @@ def basis_dots_numpy(basis, m, w, out):
     out[:m] = basis[:m] @ w
 
 
-@numba.njit(cache=True, parallel=True, fastmath=True)
 def subtract_projection(basis, m, h, w):
-    """``w -= sum_k h[k] basis[k]`` (k < m) in place; returns ``|w|^2`` after it."""
-    n = w.size
-    partial = np.zeros(_BLOCKS)
-    for blk in numba.prange(_BLOCKS):
-        lo, hi = _block(blk, n)
-        w_blk = w[lo:hi]
-        for k in range(m):
-            hk = h[k]
-            b_blk = basis[k, lo:hi]  # 1D slices, as in basis_dots
-            for i in range(hi - lo):
-                w_blk[i] -= hk * b_blk[i]
-        s = 0.0
-        for i in range(hi - lo):
-            s += w_blk[i] * w_blk[i]
-        partial[blk] = s
-    return partial.sum()
+    """``w -= sum_k h[k] basis[k]`` (k < m) in place; returns ``|w|^2`` after it
+    (:func:`add_combination` with the coefficients negated)."""
+    return add_combination(basis, m, -h[:m], w)
 
 
 def subtract_projection_numpy(basis, m, h, w):
     """Numpy twin of :func:`subtract_projection`."""
-    w -= h[:m] @ basis[:m]
-    return float(w @ w)
+    return add_combination_numpy(basis, m, -h[:m], w)
 
 
 @numba.njit(cache=True, parallel=True, fastmath=True)
@@ -117,8 +102,10 @@ def norm2(w):
 
 @numba.njit(cache=True, parallel=True, fastmath=True)
 def add_combination(basis, m, y, x):
-    """``x += sum_k y[k] basis[k]`` (k < m) in place."""
+    """``x += sum_k y[k] basis[k]`` (k < m) in place; returns ``|x|^2`` after it (summed
+    while each block of ``x`` is still in cache, so the norm costs no extra sweep)."""
     n = x.size
+    partial = np.zeros(_BLOCKS)
     for blk in numba.prange(_BLOCKS):
         lo, hi = _block(blk, n)
         x_blk = x[lo:hi]
@@ -127,11 +114,17 @@ def add_combination(basis, m, y, x):
             b_blk = basis[k, lo:hi]  # 1D slices, as in basis_dots
             for i in range(hi - lo):
                 x_blk[i] += yk * b_blk[i]
+        s = 0.0
+        for i in range(hi - lo):
+            s += x_blk[i] * x_blk[i]
+        partial[blk] = s
+    return partial.sum()
 
 
 def add_combination_numpy(basis, m, y, x):
     """Numpy twin of :func:`add_combination`."""
     x += y[:m] @ basis[:m]
+    return float(x @ x)
 
 
 def scaled_copy_numpy(src, a, dst):
