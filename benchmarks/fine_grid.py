@@ -109,7 +109,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, grid=None, t_end=No
         "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"), "warm_up_s": warm_up, "wall_s": res.wall_time,
         "steps": st["steps"], "rejected": st["rejected"], "dt_min_s": st["dt_min_used"],
         "dt_max_s": st["dt_max_used"], "picard_total": st["picard_total"],
-        "gmres_total": st["gmres_total"], "picard_unconverged": st["picard_unconverged"],
+        "gmres_total": st["gmres_total"], "picard_unconverged": st["accepted_unconverged"],
         "retries": st["retries"], "precond_setups": st["precond_setups"],
         "limits_s": sim.limits, "mass_drift": last("mass_drift"),
         "max_speed_over_v0": float(np.sqrt((res.state.data[1:] ** 2).sum(axis=0)).max()) / V0,

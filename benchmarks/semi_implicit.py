@@ -210,7 +210,7 @@ def bench_uncapped(tiny):
             "rk4_projected_wall_s": per_step * steps_needed,
             "speedup_projected": per_step * steps_needed / r["wall_s"] if r["stable"] else math.nan,
             "picard_total": info.get("picard_total"), "gmres_total": info.get("gmres_total"),
-            "picard_unconverged": info.get("picard_unconverged"),
+            "picard_unconverged": info.get("accepted_unconverged"),
             "ref_wall_s": ref["wall_s"],
             "ref": "explicit pressure, tolerance 1e-3, picard_tol 1e-4",
             "variants": {name: {"wall_s": x["wall_s"], "stable": x["stable"],

@@ -338,10 +338,10 @@ def test_implicit_pressure_acoustic_mode_follows_the_theta_method(theta):
 
 
 def test_adaptive_step_that_would_leave_a_sliver_is_split_not_retried():
-    """Regression: a rejected step whose shorter proposal would leave a sliver before the next
-    tracker time used to be stretched back to the rejected length and retried forever (the
-    capped tiny paper box stalled at t = 0.055 s). Now the remainder is split into two equal
-    steps, and the run ends at t_end with every stored time reached."""
+    """A rejected step whose shorter proposal would leave a sliver before the next tracker
+    time is not stretched back to the rejected length (that retries it forever: the capped
+    tiny paper box stalls at t = 0.055 s); the remainder is split into two equal steps, and
+    the run ends at t_end with every stored time reached."""
     scene = load_scene("paper-box", ["grid.cells=[2,8,3]", f"run.t_end={T / 16!r}",
                                      f"run.save_every={T / 128!r}", "material.mu_cap=100.0",
                                      'diagnostics.trackers=["mass_drift","instability_guard"]'])
@@ -363,11 +363,11 @@ def _tiny_paper_box(extra=()):
 
 
 def test_adaptive_step_restarts_at_a_wall_switch_that_falls_on_a_stored_time():
-    """Regression: the walls reverse at T/2, which is also a stored time (T/16 divides it).
-    The restart from the first step after a switch used to be skipped there, so the first
-    attempts after the switch reused the long steps of the calm phase and failed Picard
-    several times (about 18 000 wasted GMRES iterations per switch on the 2 mm grid). Every
-    attempt at t = T/2 must now start at most at the run's first step."""
+    """The walls reverse at T/2, which is also a stored time (T/16 divides it). The restart
+    from the first step after a switch applies there too: attempts after the switch with the
+    long steps of the calm phase fail Picard several times (about 18 000 wasted GMRES
+    iterations per switch on the 2 mm grid). Every attempt at t = T/2 starts at most at the
+    run's first step."""
     sim = _tiny_paper_box()
     res = sim.run()
     st = res.info["solver"]["semi_implicit"]
@@ -414,7 +414,7 @@ def test_newton_and_picard_converge_to_the_same_steps_newton_in_fewer_iterations
         assert sim.dt > 1000 * sim.limits["viscous"]
         res = sim.run()
         st = res.info["solver"]["semi_implicit"]
-        assert st["retries"] == 0 and st["picard_unconverged"] == 0
+        assert st["retries"] == 0 and st["accepted_unconverged"] == 0
         runs[nonlinear] = (res.state.data.copy(), st["picard_total"], st["newton_steps"])
     (s_p, it_p, n_p), (s_n, it_n, n_n) = runs["picard"], runs["newton"]
     assert n_p == 0 and n_n > 0
