@@ -26,8 +26,8 @@ class StepperSpec:
         adaptive: whether ``run.adaptive = true`` is supported
         real_stability: extent of the stability region on the negative real axis
             divided by 2 (forward Euler: 1, classical RK4: 2.785/2)
-        imag_stability: extent on the imaginary axis (0: undamped waves are
-            unstable, as for forward Euler and Adams-Bashforth 2)
+        imag_stability: extent on the imaginary axis (classical RK4: 2 sqrt(2); 0:
+            undamped waves are unstable, as for forward Euler and Adams-Bashforth 2)
         description: one line for ``--explain`` and the docs
     """
 
@@ -44,7 +44,7 @@ STEPPERS: dict[str, StepperSpec] = {
     for s in (
         StepperSpec("euler", "euler", True, 1.0, 0.0,
                     "py-pde forward Euler (1st order); adaptive: Euler with step doubling"),
-        StepperSpec("runge-kutta", "runge-kutta", True, 2.785 / 2, 2.83,
+        StepperSpec("runge-kutta", "runge-kutta", True, 2.785 / 2, 2.0 * math.sqrt(2.0),
                     "py-pde classical RK4 (fixed) / Runge-Kutta-Fehlberg 4(5) (adaptive)"),
         StepperSpec("adams-bashforth", "adams-bashforth", False, 0.5, 0.0,
                     "py-pde 2-step Adams-Bashforth (2nd order, fixed step)"),

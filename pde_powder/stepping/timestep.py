@@ -13,9 +13,9 @@ def choose_dt(limits: dict[str, float], spec: StepperSpec, cfl: float,
 
     dt = cfl * min(viscous * real_stability, acoustic * imag_stability, advective),
     where a stepper without imaginary-axis stability (forward Euler) gets half the
-    acoustic limit and relies on viscous damping of the waves; then shortened so that ``sync_interval`` (e.g. the save interval)
-    is a whole number of steps, which keeps stored times and wall switches on
-    step boundaries.
+    acoustic limit and relies on viscous damping of the waves; then shortened so that
+    ``sync_interval`` (e.g. the save interval) is a whole number of steps, which keeps
+    stored times and wall switches on step boundaries.
 
     Args:
         limits: ``advective``, ``acoustic``, ``viscous`` (s), see

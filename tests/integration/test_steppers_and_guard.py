@@ -34,12 +34,48 @@ def test_adaptive_steppers_run(name):
     assert abs(res.trackers["mass_drift"].values[-1]) < 1e-12
 
 
+def _rk4_stability_extents():
+    """(negative real axis, imaginary axis) extents of classical RK4's stability region,
+    |R(z)| <= 1 with R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24 (2.785 and 2 sqrt(2))."""
+    from scipy.optimize import brentq
+
+    def gain(z):
+        return abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24) - 1
+
+    return -brentq(lambda x: gain(x), -3.0, -2.5), brentq(lambda y: gain(1j * y), 2.5, 3.0)
+
+
 def test_automatic_step_respects_the_limits():
+    """The automatic RK4 step of the small glycerin box against the explicit limits
+    written out here from the scene's numbers (spec sections 3 and 4): at rest with the
+    walls' speed v0 as |v|, acoustic dt = 1 / (c sqrt(sum 1/dx_a^2) + v0 sum 1/dx_a) with
+    c^2 = P'/rho_s = c_s^2/eps0 (the 3D form of dx / (|v| + c)), viscous (forward Euler on
+    the momentum diffusion, normal-stress coefficient 4/3 mu) dt = rho / (2 (4/3) mu
+    sum 1/dx_a^2), advective dt = 1 / (v0 sum 1/dx_a); RK4's stability extents from its
+    polynomial. The step is cfl times the tightest of them, shortened to the largest step
+    that divides save_every."""
     sim = Simulation(load_scene("glycerin-box", SMALL), progress=False)
-    assert sim.dt <= 0.5 * min(sim.limits["viscous"] * STEPPERS["runge-kutta"].real_stability,
-                               sim.limits["acoustic"] * STEPPERS["runge-kutta"].imag_stability)
-    n = sim.scene.run.save_every / sim.dt
+    run, m = sim.scene.run, sim.scene.material
+    assert (run.stepper, m.kind, run.dt) == ("runge-kutta", "newtonian", None)
+    v0 = 0.13  # the device's wall speed (spec section 4)
+    dx = np.array(sim.scene.box.size) / np.array([4, 12, 6])
+    s1, s2 = float(np.sum(1 / dx)), float(np.sum(1 / dx**2))
+    c = m.sound_speed / math.sqrt(m.eps0)
+    rho = m.rho_s * 1.0  # uniform eps = 1 at the start
+    acoustic = 1 / (c * math.sqrt(s2) + v0 * s1)
+    viscous = rho / (2 * (4 / 3) * m.mu * s2)
+    advective = 1 / (v0 * s1)
+    assert sim.limits["acoustic"] == pytest.approx(acoustic, rel=1e-12)
+    assert sim.limits["viscous"] == pytest.approx(viscous, rel=1e-12)
+    assert sim.limits["advective"] == pytest.approx(advective, rel=1e-12)
+    real, imag = _rk4_stability_extents()
+    assert real == pytest.approx(2.7853, abs=1e-4) and imag == pytest.approx(2 * math.sqrt(2))
+    # viscous: its limit is the forward-Euler bound, whose real extent is 2
+    bound = run.cfl * min(viscous * real / 2, acoustic * imag, advective)
+    assert sim.dt <= bound * (1 + 1e-12)
+    n = run.save_every / sim.dt
     assert abs(n - round(n)) < 1e-9  # stored times fall on steps
+    assert run.save_every / (round(n) - 1) > bound  # and no longer step would divide it
 
 
 def test_unstable_run_stops_with_message_and_readable_output(tmp_path):
