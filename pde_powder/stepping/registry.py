@@ -77,8 +77,8 @@ def resolve_stepper(name: str, adaptive: bool = False) -> StepperSpec:
 def make_solver(spec: StepperSpec, pde, *, backend: str, adaptive: bool, tolerance: float,
                 **options):
     """Instantiate the py-pde solver of ``spec`` for ``pde``; ``options`` go to solvers
-    that take them (the semi-implicit stepper: picard_tol, picard_max, linear_rtol,
-    implicit_pressure, preconditioner, cfl, v_ref, dt_max, dt_min, breakpoints)."""
+    that take them (the semi-implicit stepper: the fields of
+    :class:`~.options.NonlinearOptions` and :class:`~.options.StepControlOptions`)."""
     cls = SolverBase._subclasses[spec.solver]
     kwargs = {"backend": backend}
     if spec.adaptive:

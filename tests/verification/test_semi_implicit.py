@@ -121,7 +121,9 @@ def test_auto_is_newton_while_no_newton_solve_is_dropped():
 def test_auto_backs_off_to_picard_while_newton_solves_are_dropped():
     """A Newton GMRES budget of one restart cycle drops every Newton solve: auto then waits
     1, 2, 4, ... attempts with Picard alone, so of n attempts (steps and failed tries) at
-    most log2(n) + 1 try Newton, and the steps are Picard's to picard_tol."""
+    most log2(n) + 1 try Newton. A dropped solve leaves the iterate and the Anderson
+    history as they are, so auto's steps are Picard's own iterations: the same states to
+    round-off (measured: identical)."""
     budget = {"newton_gmres": 0, "newton_gmres_min": 1}
     s_p, st_p = _tiny_box_fixed_steps("picard")
     s_a, st_a = _tiny_box_fixed_steps("auto", **budget)
@@ -132,9 +134,7 @@ def test_auto_backs_off_to_picard_while_newton_solves_are_dropped():
     assert st_a["steps"] == 10 and st_a["newton_dropped"] >= tried
     assert 2 <= tried <= math.log2(attempts) + 1, (tried, attempts)
     assert st_a["newton_dropped"] < st_n["newton_dropped"]
-    # picard_tol 1e-3 of max |v| per step: the same steps to that tolerance
-    dv = float(np.abs(s_a[1:] - s_p[1:]).max())
-    assert dv < 1e-2 * float(np.abs(s_p[1:]).max()), dv
+    np.testing.assert_allclose(s_a, s_p, rtol=0, atol=1e-12 * float(np.abs(s_p).max()))
 
 
 def test_newton_that_stalls_is_given_up_for_picard_and_auto_backs_off(monkeypatch):
@@ -142,7 +142,13 @@ def test_newton_that_stalls_is_given_up_for_picard_and_auto_backs_off(monkeypatc
     change grows (as the true tangent of the nonsmooth law can at a wall switch) while every
     solve converges: Newton is given up for Picard after two such steps, from the best
     iterate, the steps still end at picard_tol, and auto waits with Picard as it does after
-    dropped solves."""
+    dropped solves.
+
+    Ending at picard_tol (1e-3) bounds each step's last change, not its distance from the
+    step's fixed point, which is the change / (1 - contraction) and Picard contracts slowly
+    where the material is at yield: after the ten steps Picard's state is 4.3e-3 of max |v|
+    from the converged steps (picard_tol 1e-9), and Newton's and auto's are 4.3e-3 and
+    4.4e-3 from Picard's (measured), within the 6e-3 asserted."""
     from pde_powder.physics import viscous_ops
 
     true_tangent = viscous_ops.tangent_operator_into
@@ -160,7 +166,7 @@ def test_newton_that_stalls_is_given_up_for_picard_and_auto_backs_off(monkeypatc
     assert st_a["newton_given_up"] < st_n["newton_given_up"]
     scale = float(np.abs(s_p[1:]).max())
     for s in (s_n, s_a):
-        assert float(np.abs(s[1:] - s_p[1:]).max()) < 1e-2 * scale
+        assert float(np.abs(s[1:] - s_p[1:]).max()) < 6e-3 * scale
 
 
 @pytest.mark.parametrize("precond,nonlinear",
