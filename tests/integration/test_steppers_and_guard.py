@@ -75,7 +75,7 @@ def test_automatic_step_respects_the_limits():
     assert sim.dt <= bound * (1 + 1e-12)
     n = run.save_every / sim.dt
     assert abs(n - round(n)) < 1e-9  # stored times fall on steps
-    assert run.save_every / (round(n) - 1) > bound  # and no longer step would divide it
+    assert run.save_every / (round(n) - 1) > bound  # n is the fewest whole steps
 
 
 def test_unstable_run_stops_with_message_and_readable_output(tmp_path):
