@@ -110,3 +110,18 @@ def test_steps_land_on_the_wall_switches():
     assert next_break(0.1, 0.5, bps) == 0.5  # t_end first
     assert on_break(1.76, bps) and on_break(0.88, bps)
     assert not on_break(0.0, bps) and not on_break(1.0, bps)
+
+
+def test_stepper_options_are_checked_by_name():
+    from pde_powder.stepping.options import NonlinearOptions
+    from pde_powder.stepping.semi_implicit import SemiImplicitSolver
+
+    solver = SemiImplicitSolver(None, picard_tol=1e-4, adaptive=True, dt_min=1e-8)
+    assert solver.options.picard_tol == 1e-4 and solver.adaptive
+    assert solver.control.dt_min == 1e-8 and solver.options.picard_max == 30  # default
+    with pytest.raises(TypeError, match="picard_tolerance"):
+        SemiImplicitSolver(None, picard_tolerance=1e-4)  # a misspelt option is not ignored
+    with pytest.raises(ValueError, match="krylov"):
+        NonlinearOptions(krylov="petsc")
+    with pytest.raises(ValueError, match="nonlinear"):
+        NonlinearOptions(nonlinear="broyden")

@@ -390,8 +390,11 @@ def test_adaptive_step_restarts_at_a_wall_switch_that_falls_on_a_stored_time():
 def test_extrapolated_first_picard_iterate_changes_cost_not_result():
     """The adaptive stepper starts each step's Picard iterations from v^n + dt (dv/dt of the
     last step) instead of v^n. The converged step solves the same equations, so the state
-    after the wall switch agrees with the plain start to within the step tolerance (1e-3 of
-    the wall speed per step), while fewer Picard iterations are needed."""
+    after the wall switch agrees with the plain start, while fewer Picard iterations are
+    needed. The two runs take different steps (the Picard effort enters the control), so
+    they agree to the step control's accuracy, not to round-off: measured 2.9e-5 of the
+    wall speed in v (the largest speed is 4.9e-3 of it) and 8.4e-6 in eps, asserted below
+    1e-4 and 3e-5."""
     runs = {}
     for flag in (True, False):
         sim = _tiny_paper_box()
@@ -399,8 +402,8 @@ def test_extrapolated_first_picard_iterate_changes_cost_not_result():
         runs[flag] = (res.state.data.copy(), res.info["solver"]["semi_implicit"]["picard_total"])
     (s1, p1), (s0, p0) = runs[True], runs[False]
     dv = float(np.abs(s1[1:] - s0[1:]).max())
-    assert dv < 1e-2 * V0, dv
-    assert float(np.abs(s1[0] - s0[0]).max()) < 1e-4
+    assert dv < 1e-4 * V0, dv
+    assert float(np.abs(s1[0] - s0[0]).max()) < 3e-5
     assert p1 < p0, (p1, p0)
 
 
