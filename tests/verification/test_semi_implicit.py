@@ -47,8 +47,10 @@ def _plates_run(dt):
 def test_plates_first_order_in_time_beyond_the_explicit_limit():
     """Order in time from successive step halvings on the same grid (the differences of the
     solutions cancel the dt-independent spatial error), and the error against the exact
-    solution extrapolated to dt -> 0 is the grid's spatial error (0.20 % of v0 at 112 cells
-    with RK4, test_newtonian.py), not more."""
+    solution extrapolated to dt -> 0 is the grid's spatial error, not more: RK4 at
+    0.3 dx^2/nu on the same 112 cells is 0.205 % of v0 off (``_plates_errors(112)`` of
+    test_newtonian.py, measured), the extrapolation here 0.202 % (measured), asserted
+    below 0.21 %."""
     runs = [_plates_run(T / 2 / n) for n in (80, 160, 320)]
     errors = [e for e, _, _ in runs]
     assert runs[0][2] > 8 and runs[-1][2] > 2  # far above the explicit viscous step
@@ -58,7 +60,7 @@ def test_plates_first_order_in_time_beyond_the_explicit_limit():
     assert 0.9 < order < 1.1, (errors, order)
     assert errors[0] > errors[1] > errors[2]
     extrapolated = errors[2] - (errors[1] - errors[2]) / (2**order - 1)
-    assert extrapolated < 0.003, (errors, extrapolated)
+    assert extrapolated < 0.0021, (errors, extrapolated)
 
 
 def test_stokes_amplitude_and_phase_at_five_times_the_explicit_step():
