@@ -47,8 +47,10 @@ def _plates_run(dt):
 def test_plates_first_order_in_time_beyond_the_explicit_limit():
     """Order in time from successive step halvings on the same grid (the differences of the
     solutions cancel the dt-independent spatial error), and the error against the exact
-    solution extrapolated to dt -> 0 is the grid's spatial error (0.20 % of v0 at 112 cells
-    with RK4, test_newtonian.py), not more."""
+    solution extrapolated to dt -> 0 is the grid's spatial error, not more: RK4 at
+    0.3 dx^2/nu on the same 112 cells is 0.205 % of v0 off (``_plates_errors(112)`` of
+    test_newtonian.py, measured), the extrapolation here 0.202 % (measured), asserted
+    below 0.21 %."""
     runs = [_plates_run(T / 2 / n) for n in (80, 160, 320)]
     errors = [e for e, _, _ in runs]
     assert runs[0][2] > 8 and runs[-1][2] > 2  # far above the explicit viscous step
@@ -58,7 +60,7 @@ def test_plates_first_order_in_time_beyond_the_explicit_limit():
     assert 0.9 < order < 1.1, (errors, order)
     assert errors[0] > errors[1] > errors[2]
     extrapolated = errors[2] - (errors[1] - errors[2]) / (2**order - 1)
-    assert extrapolated < 0.003, (errors, extrapolated)
+    assert extrapolated < 0.0021, (errors, extrapolated)
 
 
 def test_stokes_amplitude_and_phase_at_five_times_the_explicit_step():
@@ -121,7 +123,9 @@ def test_auto_is_newton_while_no_newton_solve_is_dropped():
 def test_auto_backs_off_to_picard_while_newton_solves_are_dropped():
     """A Newton GMRES budget of one restart cycle drops every Newton solve: auto then waits
     1, 2, 4, ... attempts with Picard alone, so of n attempts (steps and failed tries) at
-    most log2(n) + 1 try Newton, and the steps are Picard's to picard_tol."""
+    most log2(n) + 1 try Newton. A dropped solve leaves the iterate and the Anderson
+    history as they are, so auto's steps are Picard's own iterations: the same states to
+    round-off (measured: identical)."""
     budget = {"newton_gmres": 0, "newton_gmres_min": 1}
     s_p, st_p = _tiny_box_fixed_steps("picard")
     s_a, st_a = _tiny_box_fixed_steps("auto", **budget)
@@ -132,9 +136,7 @@ def test_auto_backs_off_to_picard_while_newton_solves_are_dropped():
     assert st_a["steps"] == 10 and st_a["newton_dropped"] >= tried
     assert 2 <= tried <= math.log2(attempts) + 1, (tried, attempts)
     assert st_a["newton_dropped"] < st_n["newton_dropped"]
-    # picard_tol 1e-3 of max |v| per step: the same steps to that tolerance
-    dv = float(np.abs(s_a[1:] - s_p[1:]).max())
-    assert dv < 1e-2 * float(np.abs(s_p[1:]).max()), dv
+    np.testing.assert_allclose(s_a, s_p, rtol=0, atol=1e-12 * float(np.abs(s_p).max()))
 
 
 def test_newton_that_stalls_is_given_up_for_picard_and_auto_backs_off(monkeypatch):
@@ -142,7 +144,13 @@ def test_newton_that_stalls_is_given_up_for_picard_and_auto_backs_off(monkeypatc
     change grows (as the true tangent of the nonsmooth law can at a wall switch) while every
     solve converges: Newton is given up for Picard after two such steps, from the best
     iterate, the steps still end at picard_tol, and auto waits with Picard as it does after
-    dropped solves."""
+    dropped solves.
+
+    Ending at picard_tol (1e-3) bounds each step's last change, not its distance from the
+    step's fixed point, which is the change / (1 - contraction) and Picard contracts slowly
+    where the material is at yield: after the ten steps Picard's state is 4.3e-3 of max |v|
+    from the converged steps (picard_tol 1e-9), and Newton's and auto's are 4.3e-3 and
+    4.4e-3 from Picard's (measured), within the 6e-3 asserted."""
     from pde_powder.physics import viscous_ops
 
     true_tangent = viscous_ops.tangent_operator_into
@@ -160,7 +168,7 @@ def test_newton_that_stalls_is_given_up_for_picard_and_auto_backs_off(monkeypatc
     assert st_a["newton_given_up"] < st_n["newton_given_up"]
     scale = float(np.abs(s_p[1:]).max())
     for s in (s_n, s_a):
-        assert float(np.abs(s[1:] - s_p[1:]).max()) < 1e-2 * scale
+        assert float(np.abs(s[1:] - s_p[1:]).max()) < 6e-3 * scale
 
 
 @pytest.mark.parametrize("precond,nonlinear",
@@ -338,10 +346,10 @@ def test_implicit_pressure_acoustic_mode_follows_the_theta_method(theta):
 
 
 def test_adaptive_step_that_would_leave_a_sliver_is_split_not_retried():
-    """Regression: a rejected step whose shorter proposal would leave a sliver before the next
-    tracker time used to be stretched back to the rejected length and retried forever (the
-    capped tiny paper box stalled at t = 0.055 s). Now the remainder is split into two equal
-    steps, and the run ends at t_end with every stored time reached."""
+    """A rejected step whose shorter proposal would leave a sliver before the next tracker
+    time is not stretched back to the rejected length (that retries it forever: the capped
+    tiny paper box stalls at t = 0.055 s); the remainder is split into two equal steps, and
+    the run ends at t_end with every stored time reached."""
     scene = load_scene("paper-box", ["grid.cells=[2,8,3]", f"run.t_end={T / 16!r}",
                                      f"run.save_every={T / 128!r}", "material.mu_cap=100.0",
                                      'diagnostics.trackers=["mass_drift","instability_guard"]'])
@@ -363,11 +371,11 @@ def _tiny_paper_box(extra=()):
 
 
 def test_adaptive_step_restarts_at_a_wall_switch_that_falls_on_a_stored_time():
-    """Regression: the walls reverse at T/2, which is also a stored time (T/16 divides it).
-    The restart from the first step after a switch used to be skipped there, so the first
-    attempts after the switch reused the long steps of the calm phase and failed Picard
-    several times (about 18 000 wasted GMRES iterations per switch on the 2 mm grid). Every
-    attempt at t = T/2 must now start at most at the run's first step."""
+    """The walls reverse at T/2, which is also a stored time (T/16 divides it). The restart
+    from the first step after a switch applies there too: attempts after the switch with the
+    long steps of the calm phase fail Picard several times (about 18 000 wasted GMRES
+    iterations per switch on the 2 mm grid). Every attempt at t = T/2 starts at most at the
+    run's first step."""
     sim = _tiny_paper_box()
     res = sim.run()
     st = res.info["solver"]["semi_implicit"]
@@ -384,8 +392,11 @@ def test_adaptive_step_restarts_at_a_wall_switch_that_falls_on_a_stored_time():
 def test_extrapolated_first_picard_iterate_changes_cost_not_result():
     """The adaptive stepper starts each step's Picard iterations from v^n + dt (dv/dt of the
     last step) instead of v^n. The converged step solves the same equations, so the state
-    after the wall switch agrees with the plain start to within the step tolerance (1e-3 of
-    the wall speed per step), while fewer Picard iterations are needed."""
+    after the wall switch agrees with the plain start, while fewer Picard iterations are
+    needed. The two runs take different steps (the Picard effort enters the control), so
+    they agree to the step control's accuracy, not to round-off: measured 2.9e-5 of the
+    wall speed in v (the largest speed is 4.9e-3 of it) and 8.4e-6 in eps, asserted below
+    1e-4 and 3e-5."""
     runs = {}
     for flag in (True, False):
         sim = _tiny_paper_box()
@@ -393,8 +404,8 @@ def test_extrapolated_first_picard_iterate_changes_cost_not_result():
         runs[flag] = (res.state.data.copy(), res.info["solver"]["semi_implicit"]["picard_total"])
     (s1, p1), (s0, p0) = runs[True], runs[False]
     dv = float(np.abs(s1[1:] - s0[1:]).max())
-    assert dv < 1e-2 * V0, dv
-    assert float(np.abs(s1[0] - s0[0]).max()) < 1e-4
+    assert dv < 1e-4 * V0, dv
+    assert float(np.abs(s1[0] - s0[0]).max()) < 3e-5
     assert p1 < p0, (p1, p0)
 
 
@@ -414,7 +425,7 @@ def test_newton_and_picard_converge_to_the_same_steps_newton_in_fewer_iterations
         assert sim.dt > 1000 * sim.limits["viscous"]
         res = sim.run()
         st = res.info["solver"]["semi_implicit"]
-        assert st["retries"] == 0 and st["picard_unconverged"] == 0
+        assert st["retries"] == 0 and st["accepted_unconverged"] == 0
         runs[nonlinear] = (res.state.data.copy(), st["picard_total"], st["newton_steps"])
     (s_p, it_p, n_p), (s_n, it_n, n_n) = runs["picard"], runs["newton"]
     assert n_p == 0 and n_n > 0
