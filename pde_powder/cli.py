@@ -1,11 +1,21 @@
-"""Command line: ``pde-powder scene | run | plot``.
+"""Command line: ``pde-powder scene | run | checkpoint | plot``.
 
-    pde-powder scene NAME                      print a built-in scene as TOML
-    pde-powder scene --list                    list the built-in scenes
+    pde-powder scene NAME [--set KEY=VALUE ...]  print a built-in scene as TOML
+    pde-powder scene --list                      list the built-in scenes
     pde-powder run SCENE [--set KEY=VALUE ...] [--out FILE.h5 | --no-out] [--quiet]
-    pde-powder run SCENE --explain             print terms, operators, trackers, what is
-                                               stored; no run
+                         [--overwrite | --resume]
+                                                 run; an existing FILE.h5 is refused
+                                                 unless --overwrite (replace it) or
+                                                 --resume (continue the run it holds)
+    pde-powder run SCENE --explain               print terms, operators, trackers, what is
+                                                 stored; no run
+    pde-powder checkpoint FILE.h5 CKPT.h5        keep only the last state (to continue
+                                                 with run --out CKPT.h5 --resume)
     pde-powder plot FILE.h5 [--time T] [--out DIR] [--threshold F]
+
+Exit codes: 0 done, 2 bad input (named in the message), 3 unstable run (output kept),
+130 stopped by Ctrl-C or SIGTERM (output kept; the message gives the command that
+continues it). Quote --set values for your shell, e.g. --set 'grid.cells=[6,40,9]'.
 """
 
 from __future__ import annotations
@@ -13,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import shlex
 import sys
 from pathlib import Path
 
@@ -32,12 +43,16 @@ def _cmd_run(args) -> int:
     from .scene import SceneError, load_scene
 
     scene = load_scene(args.scene, args.set)  # validates before anything compiles
-    from .simulation import Simulation
+    from .simulation import RunInterrupted, Simulation
 
     out = None if args.no_out else (args.out if args.out is not None else f"{scene.name}.h5")
     if args.resume and out is None:
         raise SceneError("--resume: needs the output file to continue (drop --no-out)")
-    sim = Simulation(scene, out, progress=False if args.quiet else None, resume=args.resume)
+    if args.resume and args.overwrite:
+        raise SceneError("--resume and --overwrite: choose one (continue the file or "
+                         "replace it)")
+    sim = Simulation(scene, out, progress=False if args.quiet else None, resume=args.resume,
+                     overwrite=args.overwrite or args.explain)  # --explain writes nothing
     out = sim.output  # None as well when diagnostics.fields = []
     if args.explain:
         print(sim.explain())
@@ -46,7 +61,14 @@ def _cmd_run(args) -> int:
         lim = ", ".join(f"{k} {v:.3g} s" for k, v in sim.limits.items())
         print(f"scene {scene.name}: grid {sim.grid.shape}, stepper {sim.stepper.name}, "
               f"dt {sim.dt:.4g} s (limits: {lim})", file=sys.stderr)
-    result = sim.run()
+    try:
+        result = sim.run()
+    except RunInterrupted as err:
+        if err.output is None:
+            raise
+        raise RunInterrupted(f"run interrupted; output so far kept in {err.output}. "
+                             f"Continue it with --resume:\n  {resume_command(args, err.output)}",
+                             err.output) from None
     summary = {
         "scene": scene.name,
         "output": str(out) if out is not None else None,
@@ -55,6 +77,7 @@ def _cmd_run(args) -> int:
         "wall_time_s": round(result.wall_time, 3),
         "t_start_s": sim.t_start,
         "t_final_s": result.info.get("controller", {}).get("t_final"),
+        **result.info.get("counts", {}),
     }
     for name, tr in result.trackers.items():
         if tr.values:
@@ -62,6 +85,17 @@ def _cmd_run(args) -> int:
             summary[name] = last.tolist() if hasattr(last, "tolist") else last
     print(json.dumps(summary, indent=1, default=str))
     return 0
+
+
+def resume_command(args, out) -> str:
+    """The shell command that continues the run of ``args`` from its output ``out``."""
+    words = ["pde-powder", "run", args.scene]
+    for item in args.set:
+        words += ["--set", item]
+    words += ["--out", str(out), "--resume"]
+    if args.quiet:
+        words.append("--quiet")
+    return shlex.join(words)
 
 
 def _cmd_plot(args) -> int:
@@ -109,7 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scene", help="built-in scene name or TOML file")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="dotted-key override (repeatable), e.g. run.t_end=0.5")
-    r.add_argument("--out", help="HDF5 output file (default: SCENE_NAME.h5)")
+    r.add_argument("--out", help="HDF5 output file (default: SCENE_NAME.h5); an existing "
+                   "file is refused unless --overwrite or --resume is given")
     r.add_argument("--no-out", action="store_true",
                    help="write no output file (trackers still run)")
     r.add_argument("--explain", action="store_true",
@@ -118,6 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--resume", action="store_true",
                    help="continue the run stored in the output file from its last state to "
                         "run.t_end (raise it with --set run.t_end=...), appending to the file")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace an existing output file")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)
 

@@ -8,34 +8,28 @@ kernel is compiled.
 
 from __future__ import annotations
 
-import contextlib
-import json
 import math
-import signal
-import threading
-import time
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numba
 import numpy as np
-from pde import FieldCollection
-from pde.solvers.base import ConvergenceError
-from pde.solvers import Controller
-from pde.trackers import ProgressTracker
 from pde.trackers.interrupts import ConstantInterrupts
-from threadpoolctl import threadpool_limits
 
-from .diagnostics import TRACKERS, InstabilityGuard, SimulationUnstable, make_tracker
-from .io import (OutputLayoutError, append_state, mark_output, open_output, plane_output,
-                 read_resume_point, stored_fields)
+from . import explain as _explain
+from . import preflight
+from .diagnostics import TRACKERS, SimulationUnstable
+from .io import OutputLayoutError, plane_output, read_resume_point
 from .model import PowderFlowPDE, initial_state, make_grid
-from .scene import Scene, SceneError, plane_cells, scene_to_dict, scene_to_toml
+from .run_control import (INTERRUPTED_PYPDE, STOP_INTERRUPTED, RunInterrupted, RunResult,
+                          RunTimes, run_simulation, terminate_as_interrupt)
+from .scene import Scene, SceneError, plane_cells, scene_to_dict
 from .scene.toml_io import scene_from_toml
-from .stepping import choose_dt, make_solver, resolve_stepper
-from .stepping.semi_implicit import is_interrupt
+from .stepping import choose_dt, resolve_stepper
+
+__all__ = ["INTERRUPTED_PYPDE", "MAX_STEPS", "PARALLEL_MIN_CELLS", "STOP_INTERRUPTED",
+           "RunInterrupted", "RunResult", "Simulation", "SimulationUnstable", "run_scene",
+           "terminate_as_interrupt"]
 
 
 PARALLEL_MIN_CELLS = 20_000
@@ -44,62 +38,6 @@ PARALLEL_MIN_CELLS = 20_000
 MAX_STEPS = 1e9
 """float: a fixed run.dt that needs more steps than this to reach run.t_end is refused
 (at a microsecond per step that is a quarter of an hour; such a run looks hung)"""
-
-
-INTERRUPTED_PYPDE = "User interrupted simulation"
-STOP_INTERRUPTED = "interrupted (SIGINT / Ctrl-C)"
-"""str: ``stop_reason`` of an interrupted run (also by SIGTERM, see terminate_as_interrupt)"""
-
-
-@contextlib.contextmanager
-def terminate_as_interrupt():
-    """While inside, SIGTERM stops the run as Ctrl-C does (the last accepted step kept).
-
-    ``kill PID`` (SIGTERM) is how batch systems and scripts stop a job, and a command
-    started in the background by a non-interactive shell ignores SIGINT (POSIX), so
-    ``kill -INT`` cannot stop it. Only the main thread can set handlers, and a handler
-    the caller installed is left alone; the previous handler comes back on exit."""
-    if threading.current_thread() is not threading.main_thread() or (
-            signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL):
-        yield
-        return
-
-    def handler(signum, frame):
-        raise KeyboardInterrupt(f"signal {signum} (SIGTERM)")
-
-    signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
-class RunInterrupted(KeyboardInterrupt):
-    """A run stopped by Ctrl-C / SIGINT / SIGTERM after its output file was closed and
-    marked."""
-
-
-@dataclass
-class RunResult:
-    """What a finished run returns.
-
-    Attributes:
-        state: final FieldCollection [eps, v]
-        trackers: name -> tracker (with ``.times`` and ``.values``)
-        dt: the (initial) time step in s
-        limits: stability limits (s) of the initial state
-        wall_time: s spent in the solver loop (including py-pde's stepper compile)
-        info: py-pde controller diagnostics
-        output: path of the HDF5 file, or None
-    """
-
-    state: FieldCollection
-    trackers: dict[str, Any]
-    dt: float
-    limits: dict[str, float]
-    wall_time: float
-    info: dict[str, Any] = field(default_factory=dict)
-    output: Path | None = None
 
 
 class Simulation:
@@ -115,6 +53,11 @@ class Simulation:
             ``t_start``) to ``run.t_end``, appending to the file; the file must hold full
             states of eps and v, written by the same scene (only the keys of
             :attr:`RESUME_MAY_CHANGE` may differ)
+        overwrite: replace an existing ``output`` file; without it (and without
+            ``resume``) an existing file is refused before anything is compiled
+
+    Before any array of the grid is allocated, the run's memory is estimated
+    (:func:`~pde_powder.preflight.check_memory`) and the output path checked.
     """
 
     #: scene keys a resumed run may change: none changes the equations or the tolerances
@@ -124,10 +67,20 @@ class Simulation:
                          "run.preconditioner")
 
     def __init__(self, scene: Scene, output: str | Path | None = None, *,
-                 progress: bool | None = None, rate: str = "numba", resume: bool = False):
+                 progress: bool | None = None, rate: str = "numba", resume: bool = False,
+                 overwrite: bool = False):
         self.scene = scene
         run = scene.run
+        # diagnostics.fields = [] asks for no output: no file is written at all
+        self.fields = scene.diagnostics.fields
+        self.output = Path(output) if output is not None and self.fields else None
+        if self.output is not None:
+            if not resume and not overwrite:
+                preflight.check_overwrite(self.output)
+            preflight.check_output_path(self.output, append=resume)
         try:
+            self.stepper = resolve_stepper(run.stepper, run.adaptive)
+            preflight.check_memory(scene.grid.cells, self.stepper.name)
             self.stepper = resolve_stepper(run.stepper, run.adaptive)
             for name in scene.diagnostics.trackers:
                 if name not in TRACKERS:
@@ -150,9 +103,6 @@ class Simulation:
             self.state0 = initial_state(scene, self.grid)
         except ValueError as err:
             raise SceneError(str(err)) from err
-        # diagnostics.fields = [] asks for no output: no file is written at all
-        self.fields = scene.diagnostics.fields
-        self.output = Path(output) if output is not None and self.fields else None
         self.t_start = 0.0  # s
         self.resumed_from = None
         if resume:
@@ -233,6 +183,13 @@ class Simulation:
                     f"run.dt = {run.dt!r} s needs {steps:.3g} steps to reach run.t_end = "
                     f"{run.t_end!r} s (more than {MAX_STEPS:.0e}): increase run.dt or "
                     "reduce run.t_end")
+            span = run.t_end - self.t_start
+            if not run.adaptive and abs(span / run.dt - round(span / run.dt)) > 1e-7:
+                warnings.warn(
+                    f"run.dt = {run.dt!r} s is not a whole fraction of the run's "
+                    f"{span:.6g} s: the last step ends within half a step of run.t_end = "
+                    f"{run.t_end!r} s, not on it (leave run.dt unset to have it chosen)",
+                    RuntimeWarning, stacklevel=3)
             return float(run.dt)
         limits = dict(self.limits)
         if self.implicit_pressure and not run.adaptive:
@@ -245,7 +202,31 @@ class Simulation:
             raise SceneError(
                 f"no finite automatic time step for grid.cells = {list(self.grid.shape)} "
                 f"(stability limits: {lim}); set run.dt (s) or use more cells") from None
-        return min(dt, run.dt_max) if run.dt_max is not None else dt
+        dt = min(dt, run.dt_max) if run.dt_max is not None else dt
+        return dt if run.adaptive else self._land_on_t_end(dt)
+
+    def _land_on_t_end(self, dt: float) -> float:
+        """A fixed step (s) no longer than ``dt`` that divides run.save_every and whose
+        steps also end on run.t_end: py-pde takes a whole number of steps between tracker
+        times, so a step that does not divide the last, shorter interval ends the run
+        past or before t_end. Shortens the step by at most a factor 2 (else warns)."""
+        run = self.scene.run
+        span = run.t_end - self.t_start
+        save = run.save_every
+        if span <= save * (1 + 1e-9):  # no full save interval: steps of the span
+            return span / math.ceil(span / dt - 1e-9)
+        n0 = max(1, round(save / dt))
+        if abs(save / n0 - dt) > 1e-9 * dt:  # run.dt_max broke the sync: keep it
+            n0 = math.ceil(save / dt - 1e-9)
+        q = span / save
+        for n in range(n0, max(2 * n0, n0 + 16) + 1):
+            if abs(n * q - round(n * q)) < 1e-7:
+                return save / n
+        warnings.warn(
+            f"run.t_end = {run.t_end!r} s is not a whole number of steps of about "
+            f"{save / n0:.3g} s that divide run.save_every = {save!r} s: the last step ends "
+            "within half a step of it, not on it", RuntimeWarning, stacklevel=4)
+        return save / n0
 
     def breakpoints(self) -> tuple[tuple[float, float], ...]:
         """(phase, interval) in s of the square-wave wall switches: adaptive steps land on
@@ -301,19 +282,25 @@ class Simulation:
         every = self.scene.diagnostics.every or save / 10
         return save / max(1, math.ceil(save / every - 1e-9))
 
-    def interrupts(self, every: float, after_start: bool = False) -> ConstantInterrupts:
+    def interrupts(self, every: float, after_start: bool = False,
+                   until_end: bool = False) -> ConstantInterrupts | RunTimes:
         """Tracker times every ``every`` s on the grid ``k * every`` of the whole run (s),
-        from ``t_start`` on (``after_start``: the first after it). A run resumed from an
-        interrupted piece (which keeps its state at the interrupt, off that grid) thus
-        stores, tracks and lands its steps where the unbroken run does; pass it as the
-        ``interrupts`` of an extra tracker for the same."""
+        from ``t_start`` on (``after_start``: the first after it); ``until_end``: up to
+        run.t_end and then at run.t_end itself, also when it is off the grid (what the
+        run's own trackers and storage use). A run resumed from an interrupted piece
+        (which keeps its state at the interrupt, off that grid) thus stores, tracks and
+        lands its steps where the unbroken run does; pass it as the ``interrupts`` of an
+        extra tracker for the same."""
         k = (math.floor(self.t_start / every + 1e-9) + 1 if after_start
              else math.ceil(self.t_start / every - 1e-9))
+        if until_end:
+            return RunTimes(every, k, self.scene.run.t_end)
         return ConstantInterrupts(every, t_start=k * every)
 
     # ------------------------------------------------------------------
     def run(self, extra_trackers=(), solver_options: dict | None = None) -> RunResult:
-        """Run to ``run.t_end``; raises SimulationUnstable (output kept) on blow-up.
+        """Run to ``run.t_end``; raises SimulationUnstable (output kept) on blow-up and
+        RunInterrupted (output kept and marked) on Ctrl-C / SIGTERM.
 
         Args:
             extra_trackers: further py-pde trackers (e.g. ``MemoryStorage().tracker(dt)``)
@@ -322,212 +309,16 @@ class Simulation:
                 see :class:`~pde_powder.stepping.semi_implicit.SemiImplicitSolver`);
                 ignored by py-pde's steppers
         """
-        scene, run = self.scene, self.scene.run
-        interval = self.tracker_interval()
-        trackers = {name: make_tracker(name, self.pde, self.interrupts(interval))
-                    for name in scene.diagnostics.trackers}
-        guard = trackers.get("instability_guard")
-        ordered = ([guard] if guard else []) + [t for n, t in trackers.items()
-                                                 if n != "instability_guard"]
-        storage = None
-        resumed = self.resumed_from is not None
-        if self.output is not None:
-            storage = open_output(self.output, scene_to_toml(scene), fields=self.fields,
-                                  planes=self.planes, append=resumed)
-            transformation = self._stored_transformation()
-            # a resumed run does not store its first state again (the file has it)
-            every = self.interrupts(run.save_every, after_start=resumed)
-            ordered.append(storage.tracker(every, transformation=transformation))
-        ordered.extend(extra_trackers)
-        adaptive_semi = run.adaptive and self.stepper.name == "semi-implicit"
-        if self.progress:
-            # adaptive steps land on every tracker time: a finer progress bar would cap them
-            ordered.append(ProgressTracker(interrupts=self.interrupts(
-                interval if adaptive_semi else max(run.t_end / 200, interval))))
-
-        solver = make_solver(self.stepper, self.pde, backend=run.backend,
-                             adaptive=run.adaptive, tolerance=run.tolerance,
-                             picard_tol=run.picard_tol, picard_max=run.picard_max,
-                             linear_rtol=run.linear_rtol,
-                             implicit_pressure=run.pressure == "implicit",
-                             pressure_theta=run.pressure_theta,
-                             preconditioner=run.preconditioner, nonlinear=run.nonlinear,
-                             cfl=run.cfl,
-                             v_ref=self.scene.reference_speed,
-                             dt_max=run.dt_max if run.dt_max is not None else run.save_every,
-                             dt_min=run.dt_min, breakpoints=self.breakpoints(),
-                             **({"dt_resume": self._resume_dt()} if adaptive_semi else {}),
-                             **(solver_options or {}))
-        controller = Controller(solver, t_range=(self.t_start, run.t_end), tracker=ordered)
-        state = self.state0.copy()
-        threads_before = numba.get_num_threads()
-        numba.set_num_threads(self.threads)
-        t0 = time.perf_counter()
-        solver_failure = None
-        interrupted = False
-        final = None
-        try:
-            dt_first = self.dt
-            if adaptive_semi:
-                # py-pde fires trackers within half of this first step of their times; the
-                # controller lands on them exactly and grows the step from here. The walls
-                # start impulsively: a first step of a hundredth of the acoustic limit lets
-                # the first Picard iterations converge (larger ones fail and are halved)
-                dt_first = min(self.dt, 1e-3 * interval, 1e-2 * self.limits["acoustic"])
-            # BLAS threads (scipy's GMRES, Anderson's least squares) and numba's OpenMP
-            # workers would share the cores: on 2 cores with 2 numba threads the 2 mm paper
-            # box ran 6x slower than with single-threaded BLAS (docs/benchmarks.md)
-            with threadpool_limits(limits=1, user_api="blas"), terminate_as_interrupt():
-                final = controller.run(state, dt=dt_first)
-        except ConvergenceError as exc:
-            # the semi-implicit stepper gave up (Picard/GMRES/step control): an unstable run
-            solver_failure = f"the stepper failed to converge: {exc}"
-        except SystemError as exc:
-            if not is_interrupt(exc):
-                raise
-            interrupted = True
-        except KeyboardInterrupt:
-            interrupted = True
-        finally:
-            wall = time.perf_counter() - t0
-            numba.set_num_threads(threads_before)
-            failure = (guard.failure if guard is not None else None) or solver_failure
-            # py-pde ends its loop itself on an interrupt between steps
-            interrupted = interrupted or controller.info.get("stop_reason") == INTERRUPTED_PYPDE
-            if storage is not None:
-                self._finish_output(storage, controller, failure, wall, interrupted)
-        if interrupted:
-            where = (f"; output so far kept in {self.output}, continue it with resume"
-                     if self.output else "")
-            raise RunInterrupted(f"run interrupted after {wall:.1f} s wall{where}")
-        result = RunResult(state=final if final is not None else state, trackers=trackers,
-                           dt=self.dt, limits=self.limits, wall_time=wall,
-                           info=controller.diagnostics, output=self.output)
-        if failure:
-            where = f"; output so far kept in {self.output}" if self.output else ""
-            raise SimulationUnstable(failure + where)
-        return result
+        return run_simulation(self, extra_trackers, solver_options)
 
     def explain(self) -> str:
         """What this run computes and why: the terms of the compiled rate, the boundary
         operators, the stepper, the trackers and the output (nothing is compiled)."""
-        scene, run = self.scene, self.scene.run
-        terms, why = self.pde.rate_terms(self.grid)
-        lines = [f"scene {scene.name}: grid {self.grid.shape}, {self.grid.num_cells} cells, "
-                 f"threads {self.threads}"]
-        if scene.model.specialise:
-            lines.append(f"rate: specialised variant {terms.key} "
-                         f"({'all terms' if terms.is_full() else 'reduced'}; compiled once, "
-                         "then loaded from the disk cache)")
-        else:
-            lines.append("rate: full fused kernel (model.specialise = false)")
-        for name, reason in why.items():
-            lines.append(f"  {name:13s} {reason}")
-        lines.append("boundary operators:")
-        for side in ("x_lo", "x_hi", "y_lo", "y_hi", "z_lo", "z_hi"):
-            wall = scene.walls[side]
-            detail = ""
-            if wall.moving:
-                detail = (f": speed {wall.speed:g} m/s along {wall.direction}, "
-                          f"{wall.waveform} waveform" + (f", period {wall.period:g} s"
-                                                         if wall.period else ""))
-            axis = "xyz"[("x_lo", "x_hi", "y_lo", "y_hi", "z_lo", "z_hi").index(side) // 2]
-            skipped = not terms.axes["xyz".index(axis)]
-            lines.append(f"  {side:5s} {wall.kind}{detail}"
-                         + ("  (not applied: no face loop along this axis)" if skipped else ""))
-        lines.append(f"stepper: {self.stepper.name}, dt {self.dt:.4g} s, t_end {run.t_end:g} s "
-                     f"(~{math.ceil(run.t_end / self.dt)} steps), backend {run.backend}")
-        if self.stepper.name == "semi-implicit":
-            lines.append("  its explicit part and mass update evaluate the full fused kernel "
-                         "(all terms), not the variant above")
-        interval = self.tracker_interval()
-        if scene.diagnostics.trackers:
-            lines.append(f"trackers (every {interval:.4g} s): "
-                         + ", ".join(scene.diagnostics.trackers))
-        else:
-            lines.append("trackers: none")
-        lines.extend(self.explain_output())
-        return "\n".join(lines)
+        return _explain.explain(self)
 
     def explain_output(self) -> list[str]:
         """Lines of :meth:`explain` on what is stored: file, fields, planes, interval."""
-        run = self.scene.run
-        if self.output is None:
-            why_none = ("diagnostics.fields = []" if not self.fields else "no output file asked")
-            return [f"output: none ({why_none})"]
-        n_cells = int(np.prod(self.grid.shape))
-        full = sum(1 if f == "eps" else 3 for f in self.fields) * n_cells
-        n_saves = math.floor(run.t_end / run.save_every + 1e-9) + 1
-        lines = [f"output: {self.output}, fields {', '.join(self.fields)}, every "
-                 f"{run.save_every:.4g} s (about {n_saves} stored times)"]
-        if self.planes is None:
-            lines.append(f"  stored: the full 3D fields on the {self.grid.shape} grid "
-                         f"({full} values per stored time; diagnostics.planes stores 2D "
-                         "slices only)")
-            return lines
-        info = self.planes.info
-        size = len(self.planes.labels) * int(np.prod(self.planes.grid.shape))
-        axes = "-".join(info["plane_grid_axes"])
-        lines.append(f"  stored: {len(info['planes'])} plane(s) normal to {info['plane_axis']} "
-                     f"(diagnostics.planes), each on the {axes} grid {self.planes.grid.shape}: "
-                     f"{size} values per stored time instead of {full} for the 3D fields")
-        for p in info["planes"]:
-            asked = (f"asked at {p['at_m']:g} m" if p["at_m"] is not None
-                     else "asked by index")
-            lines.append(f"  plane {p['axis']} index {p['index']}: {p['axis']} = "
-                         f"{p['coordinate_m']:.6g} m (cell centre; {asked}), "
-                         f"{', '.join(p['labels'])}")
-        return lines
-
-    def _stored_transformation(self):
-        """The py-pde storage transformation of what the file stores (None: the state)."""
-        return (stored_fields(self.fields) if self.planes is None
-                else self.planes.transformation)
-
-    def _finish_output(self, storage, controller, failure, wall, interrupted=False) -> None:
-        info = controller.info
-        before = self.resumed_from.segments if self.resumed_from is not None else []
-        n = len(storage)
-        t_stored = float(storage.times[n - 1]) if n else None
-        # t_end: how far the run computed (unknown after an interrupt inside py-pde's own
-        # steppers); t_stored: the last stored state, where a resumed run starts
-        t_end = None if interrupted else info.get("t_final")
-        # the adaptive semi-implicit stepper hands over its last accepted state on an
-        # interrupt (Ctrl-C): it is stored too, so a resume loses none of the piece's work
-        last = getattr(controller.solver, "info", {}).get("interrupted_at") if interrupted else None
-        keep_last = (last is not None and failure is None
-                     and (t_stored is None or last["t"] > t_stored + 1e-12 * max(1.0, last["t"])))
-        if keep_last:
-            t_end = t_stored = last["t"]
-        segment = {"t_start": self.t_start, "t_end": t_end, "t_stored": t_stored,
-                   "wall_time_s": wall}
-        counts = getattr(controller.solver, "info", {}).get("semi_implicit", {})
-        segment.update({k: counts[k] for k in ("steps", "rejected", "picard_total",
-                                               "newton_steps", "gmres_total", "dt_next")
-                        if k in counts})
-        if counts:  # the semi-implicit stepper: which nonlinear solver this piece used
-            segment["nonlinear"] = self.scene.run.nonlinear
-        meta = {
-            "segments": [*before, segment],
-            "stop_reason": failure or (STOP_INTERRUPTED if interrupted
-                                       else info.get("stop_reason", "unknown")),
-            "successful": failure is None and not interrupted and bool(info.get("successful", False)),
-            "t_final": info.get("t_final"),
-            "dt": self.dt,
-            "stepper": self.stepper.name,
-            "wall_time_s": wall,
-        }
-        # py-pde writes the file's info attributes (scene, layout, fields) when writing ends,
-        # which an exception through its loop skips
-        storage.end_writing()
-        storage.close()
-        if keep_last:
-            state = self.state0.copy()
-            state.data[...] = last["data"]
-            transform = self._stored_transformation()
-            stored = state if transform is None else transform(state, last["t"])
-            append_state(self.output, stored.data, last["t"])
-        mark_output(self.output, meta)
+        return _explain.explain_output(self)
 
 
 def _flat(data: dict, prefix: str = "") -> dict:

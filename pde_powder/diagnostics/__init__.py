@@ -1,5 +1,6 @@
 """Live diagnostics as py-pde trackers, registered by name (see TRACKERS)."""
 
+from .progress import RunProgress, progress_line
 from .trackers import (
     TRACKERS,
     DiagnosticTracker,
@@ -20,8 +21,10 @@ __all__ = [
     "KineticEnergyTracker",
     "MassDriftTracker",
     "MaxSpeedTracker",
+    "RunProgress",
     "SimulationUnstable",
     "StableStepTracker",
     "WallForceTracker",
     "make_tracker",
+    "progress_line",
 ]

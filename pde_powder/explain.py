@@ -1,0 +1,114 @@
+"""``pde-powder run SCENE --explain``: what a :class:`~pde_powder.simulation.Simulation`
+computes and why, as text (nothing is compiled or run)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+SIDES = ("x_lo", "x_hi", "y_lo", "y_hi", "z_lo", "z_hi")
+
+
+def stored_times(t_start: float, t_end: float, save_every: float, resumed: bool = False) -> int:
+    """Number of states a run stores: every ``save_every`` s on the grid of the whole
+    run, and the state at ``t_end`` (a resumed run does not store its first state)."""
+    tol = 1e-9 * max(save_every, t_end)
+    k_first = (math.floor(t_start / save_every + 1e-9) + 1 if resumed
+               else math.ceil(t_start / save_every - 1e-9))
+    k_last = math.ceil((t_end - tol) / save_every)  # this one is t_end itself
+    return max(0, k_last - k_first + 1)
+
+
+def step_estimate(sim) -> str:
+    """The number of steps, as text: exact for fixed steps; for an adaptive run a range,
+    the error control sets the count (the fixed step at the initial limits bounds it)."""
+    run = sim.scene.run
+    span = run.t_end - sim.t_start
+    if not run.adaptive:
+        return f"{max(1, round(span / sim.dt))} steps"
+    n_fixed = max(1, math.ceil(span / sim.dt))
+    # the step is capped by run.dt_max (else the save interval) and must land on every
+    # tracker time: that bounds the count from below
+    dt_cap = run.dt_max if run.dt_max is not None else run.save_every
+    n_low = max(1, math.ceil(span / min(dt_cap, sim.tracker_interval())))
+    if sim.stepper.name == "semi-implicit":
+        return (f"adaptive: the error control (run.tolerance = {run.tolerance:g}) sets the "
+                f"number of steps, at least ~{n_low}; {n_fixed} at the initial explicit "
+                "limit, which this stepper steps beyond")
+    return (f"adaptive: the error control (run.tolerance = {run.tolerance:g}) sets the "
+            f"number of steps, between ~{min(n_low, n_fixed)} and about {n_fixed} (the "
+            "fixed step at the initial stability limits)")
+
+
+def explain(sim) -> str:
+    """What ``sim`` computes and why: the terms of the compiled rate, the boundary
+    operators, the stepper, the trackers and the output."""
+    scene, run = sim.scene, sim.scene.run
+    terms, why = sim.pde.rate_terms(sim.grid)
+    lines = [f"scene {scene.name}: grid {sim.grid.shape}, {sim.grid.num_cells} cells, "
+             f"threads {sim.threads}"]
+    if scene.model.specialise:
+        lines.append(f"rate: specialised variant {terms.key} "
+                     f"({'all terms' if terms.is_full() else 'reduced'}; compiled once, "
+                     "then loaded from the disk cache)")
+    else:
+        lines.append("rate: full fused kernel (model.specialise = false)")
+    for name, reason in why.items():
+        lines.append(f"  {name:13s} {reason}")
+    lines.append("boundary operators:")
+    for side in SIDES:
+        wall = scene.walls[side]
+        detail = ""
+        if wall.moving:
+            detail = (f": speed {wall.speed:g} m/s along {wall.direction}, "
+                      f"{wall.waveform} waveform" + (f", period {wall.period:g} s"
+                                                     if wall.period else ""))
+        skipped = not terms.axes[SIDES.index(side) // 2]
+        lines.append(f"  {side:5s} {wall.kind}{detail}"
+                     + ("  (not applied: no face loop along this axis)" if skipped else ""))
+    first = "first step" if run.adaptive else "dt"
+    lines.append(f"stepper: {sim.stepper.name}, {first} {sim.dt:.4g} s, t_end {run.t_end:g} s "
+                 f"({step_estimate(sim)}), backend {run.backend}")
+    if sim.stepper.name == "semi-implicit":
+        lines.append("  its explicit part and mass update evaluate the full fused kernel "
+                     "(all terms), not the variant above")
+    interval = sim.tracker_interval()
+    if scene.diagnostics.trackers:
+        lines.append(f"trackers (every {interval:.4g} s and at t_end): "
+                     + ", ".join(scene.diagnostics.trackers))
+    else:
+        lines.append("trackers: none")
+    lines.extend(explain_output(sim))
+    return "\n".join(lines)
+
+
+def explain_output(sim) -> list[str]:
+    """Lines of :func:`explain` on what is stored: file, fields, planes, interval."""
+    run = sim.scene.run
+    if sim.output is None:
+        why_none = "diagnostics.fields = []" if not sim.fields else "no output file asked"
+        return [f"output: none ({why_none})"]
+    n_cells = int(np.prod(sim.grid.shape))
+    full = sum(1 if f == "eps" else 3 for f in sim.fields) * n_cells
+    n_saves = stored_times(sim.t_start, run.t_end, run.save_every,
+                           resumed=sim.resumed_from is not None)
+    lines = [f"output: {sim.output}, fields {', '.join(sim.fields)}, every "
+             f"{run.save_every:.4g} s and at t_end ({n_saves} stored times)"]
+    if sim.planes is None:
+        lines.append(f"  stored: the full 3D fields on the {sim.grid.shape} grid "
+                     f"({full} values per stored time; diagnostics.planes stores 2D "
+                     "slices only)")
+        return lines
+    info = sim.planes.info
+    size = len(sim.planes.labels) * int(np.prod(sim.planes.grid.shape))
+    axes = "-".join(info["plane_grid_axes"])
+    lines.append(f"  stored: {len(info['planes'])} plane(s) normal to {info['plane_axis']} "
+                 f"(diagnostics.planes), each on the {axes} grid {sim.planes.grid.shape}: "
+                 f"{size} values per stored time instead of {full} for the 3D fields")
+    for p in info["planes"]:
+        asked = f"asked at {p['at_m']:g} m" if p["at_m"] is not None else "asked by index"
+        lines.append(f"  plane {p['axis']} index {p['index']}: {p['axis']} = "
+                     f"{p['coordinate_m']:.6g} m (cell centre; {asked}), "
+                     f"{', '.join(p['labels'])}")
+    return lines
