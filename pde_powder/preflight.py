@@ -22,9 +22,10 @@ BYTES_PER_CELL = {
 }
 """dict: run.stepper -> peak resident memory per grid cell (bytes) of a run, with a
 margin of about 1.3 over the measured value. Measured with ``python -m
-pde_powder.preflight`` (peak ``ru_maxrss`` of a 40 x 40 x 40 grid minus that of a
-10 x 10 x 10 grid of ``paper-box``, a few steps, in one process per stepper; the
-semi-implicit stepper adaptive, with GMRES and the default preconditioner)."""
+pde_powder.preflight``: in one process per stepper, a warm-up run on 8^3 cells
+(compiles), then the peak resident memory (VmHWM, reset before) of a few steps of
+``glycerin-box`` on 60^3 cells minus the resident memory before them, per cell; the
+semi-implicit stepper adaptive, with GMRES and the default preconditioner."""
 
 BASE_BYTES = 400 * 2**20
 """int: memory (bytes) of the interpreter, py-pde, numba and the compiled kernels that a
@@ -74,39 +75,27 @@ def check_memory(cells, stepper: str, available: int | None = None) -> None:
 
 def check_output_path(path: str | Path, *, append: bool = False) -> None:
     """Refuse an output file that cannot be written (SceneError naming --out): its
-    folder must exist (or be creatable) and be writable, and the file itself, when it
-    exists, writable."""
+    folder must exist and take a new file, and the file, when it exists, be writable."""
     path = Path(path)
     if path.is_dir():
         raise SceneError(f"--out {path}: is a folder, not a file")
-    if append:
-        if path.exists() and not os.access(path, os.W_OK):
-            raise SceneError(f"--out {path}: the file cannot be written (no permission)")
-        return
-    folder = path.parent
-    existing = folder
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
-    if not existing.is_dir():
-        raise SceneError(f"--out {path}: {existing} is not a folder")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise SceneError(f"--out {path}: the folder {existing} cannot be written")
-    if existing != folder:  # the missing folders are made by open_output: try it now
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise SceneError(f"--out {path}: its folder cannot be made ({err.strerror})") from None
     if path.exists() and not os.access(path, os.W_OK):
         raise SceneError(f"--out {path}: the file cannot be written (no permission)")
-    # /proc, /sys and read-only mounts pass os.access: try to create a file there
-    probe = folder / f".{path.name}.pde-powder-probe-{os.getpid()}"
+    if append:
+        return
+    folder = path.parent
+    if not folder.exists():
+        raise SceneError(f"--out {path}: the folder {folder} does not exist (make it first)")
+    if not folder.is_dir():
+        raise SceneError(f"--out {path}: {folder} is not a folder")
+    # /proc, /sys and read-only mounts pass os.access: create a file there to know
+    probe = folder / f".{path.name}.probe-{os.getpid()}"
     try:
         with open(probe, "wb"):
             pass
     except OSError as err:
         raise SceneError(f"--out {path}: cannot write in {folder} ({err.strerror})") from None
-    else:
-        probe.unlink(missing_ok=True)
+    probe.unlink(missing_ok=True)
 
 
 def check_overwrite(path: str | Path) -> None:
@@ -119,26 +108,44 @@ def check_overwrite(path: str | Path) -> None:
             "continue the run it holds (Simulation(..., overwrite=True) / resume=True)")
 
 
-def _measure(stepper: str) -> None:  # pragma: no cover - run by hand, see BYTES_PER_CELL
-    import resource
+def _rss_kib(field: str) -> int:
+    """VmRSS or VmHWM (peak) of this process in KiB, from /proc/self/status."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(field + ":"):
+                return int(line.split()[1])
+    raise OSError(f"{field} not in /proc/self/status")
+
+
+def _measure(stepper: str, n: int = 60) -> None:  # pragma: no cover - see BYTES_PER_CELL
+    import warnings
 
     from .diagnostics import SimulationUnstable
     from .scene import load_scene
     from .simulation import Simulation
 
-    peaks = []
-    for n in (10, 40):
-        extra = [f"grid.cells=[{n},{n},{n}]", "run.t_end=1e-4", "run.save_every=1e-4",
-                 f'run.stepper="{stepper}"', "diagnostics.progress=false"]
+    def run(cells):
+        extra = [f"grid.cells=[{cells},{cells},{cells}]", "run.t_end=1e-4",
+                 "run.save_every=1e-4", f'run.stepper="{stepper}"',
+                 "diagnostics.progress=false"]
         if stepper != "semi-implicit":
             extra += ["run.adaptive=false", "run.dt=2e-5"]
-        try:
-            Simulation(load_scene("paper-box", extra), None).run()
-        except SimulationUnstable:  # the memory was allocated all the same
-            pass
-        peaks.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
-    per_cell = (peaks[1] - peaks[0]) / (40**3 - 10**3)
-    print(f"{stepper}: {per_cell:.0f} bytes per cell, {peaks[0] / 2**20:.0f} MiB at 10^3 cells")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sim = Simulation(load_scene("glycerin-box", extra), None)
+            try:
+                sim.run()
+            except SimulationUnstable:  # the arrays were allocated all the same
+                pass
+
+    run(8)  # compiles (a peak of its own): not counted
+    base = _rss_kib("VmRSS")
+    with open("/proc/self/clear_refs", "w") as f:
+        f.write("5")  # resets VmHWM to the current RSS (Linux >= 4.0)
+    run(n)
+    peak = _rss_kib("VmHWM")
+    print(f"{stepper}: {(peak - base) * 1024 / n**3:.0f} bytes per cell "
+          f"({n}^3 cells; {base / 1024:.0f} MiB before the run)")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import re
 import signal
 import subprocess
 import sys
@@ -262,3 +263,51 @@ def test_cli_non_finite_override_exits_2():
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2, proc.stderr
     assert "walls.y_hi.speed" in proc.stderr + proc.stdout
+
+
+# --------------------------------------------------------------------------- memory, output
+
+
+def test_grid_too_large_for_memory_is_refused_before_allocating(tmp_path):
+    from pde_powder.preflight import available_memory, estimate_bytes
+
+    out = tmp_path / "never.h5"
+    with time_limit(60):
+        proc = subprocess.run([sys.executable, "-m", "pde_powder.cli", "run", "paper-box",
+                               "--set", "grid.cells=[2000,2000,2000]", "--out", str(out)],
+                              capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert "grid.cells" in proc.stderr and "GiB" in proc.stderr and "available" in proc.stderr
+    assert not out.exists()
+    # the estimate is at least the state itself (eps and v: 4 float64 per cell) and the
+    # message gives it and the memory there is
+    n = 2000**3
+    need = estimate_bytes(n, "semi-implicit")
+    assert need > 4 * 8 * n
+    assert f"{need / 2**30:.3g} GiB" in proc.stderr
+    assert available_memory() is not None
+    assert re.search(r"more than the [0-9.e+]+ GiB available", proc.stderr), proc.stderr
+
+
+def test_memory_check_compares_estimate_and_available():
+    from pde_powder.preflight import check_memory, estimate_bytes
+
+    need = estimate_bytes(1000, "runge-kutta")
+    check_memory([10, 10, 10], "runge-kutta", available=need)  # fits exactly
+    with pytest.raises(SceneError, match=r"grid.cells = \[10, 10, 10\]"):
+        check_memory([10, 10, 10], "runge-kutta", available=need - 1)
+
+
+@pytest.mark.parametrize("where", ["/proc/x.h5", "missing-folder/x.h5", "is-a-file/x.h5"])
+def test_output_that_cannot_be_written_names_out(where, tmp_path, capsys):
+    from pde_powder.cli import main
+
+    (tmp_path / "is-a-file").write_text("")
+    path = where if where.startswith("/") else str(tmp_path / where)
+    with time_limit(60):
+        code = main(["run", "plates", "--set", "grid.cells=[1,16,1]", "--out", path, "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "--out" in err and path in err
+    assert not (tmp_path / "missing-folder").exists()
