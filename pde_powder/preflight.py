@@ -15,10 +15,10 @@ from pathlib import Path
 from .scene import SceneError
 
 BYTES_PER_CELL = {
-    "euler": 3_400,
-    "runge-kutta": 4_600,
-    "adams-bashforth": 3_700,
-    "semi-implicit": 9_500,
+    "euler": 400,  # measured 298
+    "runge-kutta": 600,  # measured 443
+    "adams-bashforth": 500,  # measured 378
+    "semi-implicit": 1_350,  # measured 1021 (GMRES's Krylov vectors dominate)
 }
 """dict: run.stepper -> peak resident memory per grid cell (bytes) of a run, with a
 margin of about 1.3 over the measured value. Measured with ``python -m
@@ -29,7 +29,7 @@ semi-implicit stepper adaptive, with GMRES and the default preconditioner."""
 
 BASE_BYTES = 400 * 2**20
 """int: memory (bytes) of the interpreter, py-pde, numba and the compiled kernels that a
-run takes whatever its grid (measured as above: about 330 MiB on the small grid)"""
+run takes whatever its grid (measured as above: 250-370 MiB before the measured run)"""
 
 
 def available_memory() -> int | None:
