@@ -93,34 +93,72 @@ class RunInterrupted(KeyboardInterrupt):
 class RunTimes(InterruptsBase):
     """Tracker times ``k * every`` (s) from ``k = k_first`` on, below ``t_end``, and then
     ``t_end`` itself: the state at the end of the run is stored and checked also when
-    ``t_end`` is not a multiple of ``every``."""
+    ``t_end`` is not a multiple of ``every``.
 
-    def __init__(self, every: float, k_first: int, t_end: float):
+    ``switches`` ((phase, interval) pairs in s, see :meth:`Simulation.breakpoints`) and
+    ``before`` (s): a time that falls on a square-wave wall switch becomes ``before`` s
+    earlier, so the state there is the one just before the switch, computed with the
+    walls before it (at the switch itself the walls take the mean of the two sides, see
+    :mod:`pde_powder.physics.waveforms`); a switch at ``t_end`` gives both times. Times
+    at or before ``t_after`` (s) are skipped.
+    """
+
+    def __init__(self, every: float, k_first: int, t_end: float, switches=(),
+                 before: float = 0.0, t_after: float = -math.inf):
         self.dt = float(every)
         self.k_first = int(k_first)
         self.t_end = float(t_end)
         # a grid time within round-off of t_end is t_end (stored once)
         self.k_last = math.ceil((self.t_end - 1e-9 * max(self.dt, abs(self.t_end))) / self.dt)
-        self._k = self.k_first
+        self.switches = tuple(switches) if before > 0 else ()
+        self.before = float(before)
+        self.t_after = float(t_after)
+        self._times = iter(())
+        self._next = math.inf
 
     def __repr__(self):
         return f"RunTimes(every={self.dt:g}, k_first={self.k_first}, t_end={self.t_end:g})"
 
-    def time(self, k: int) -> float:
-        """The ``k``-th time (s): ``k * every``, then ``t_end``, then inf."""
+    def grid_time(self, k: int) -> float:
+        """The ``k``-th time (s) before the switch rule: ``k * every``, then ``t_end``,
+        then inf."""
         if k > self.k_last:
             return math.inf
         return self.t_end if k == self.k_last else k * self.dt
 
+    def at_switch(self, t: float) -> bool:
+        """Whether ``t`` (s) is a wall switch (t = 0 is not: nothing has happened yet)."""
+        tol = 1e-9 * max(self.dt, abs(t))
+        return t > tol and any(abs(t - (phase + round((t - phase) / interval) * interval)) < tol
+                               for phase, interval in self.switches)
+
+    def _generate(self):
+        k = self.k_first
+        while True:
+            t = self.grid_time(k)
+            if t == math.inf:
+                return
+            if self.at_switch(t):
+                if t - self.before > self.t_after:
+                    yield t - self.before
+                if k == self.k_last:
+                    yield t
+            elif t > self.t_after:
+                yield t
+            k += 1
+
+    def _advance(self) -> float:
+        self._next = next(self._times, math.inf)
+        return self._next
+
     def initialize(self, t: float) -> float:
-        self._k = self.k_first
-        return self.time(self._k)
+        self._times = self._generate()
+        return self._advance()
 
     def next(self, t: float) -> float:
-        self._k += 1
-        while self.time(self._k) <= t:
-            self._k += 1
-        return self.time(self._k)
+        while self._advance() <= t:
+            pass
+        return self._next
 
 
 @dataclass
@@ -178,9 +216,8 @@ def run_simulation(sim, extra_trackers=(), solver_options: dict | None = None) -
     if sim.output is not None:
         storage = open_output(sim.output, scene_to_toml(scene), fields=sim.fields,
                               planes=sim.planes, append=resumed)
-        # a resumed run does not store its first state again (the file has it)
-        every = sim.interrupts(run.save_every, after_start=resumed, until_end=True)
-        ordered.append(storage.tracker(every, transformation=stored_transformation(sim)))
+        ordered.append(storage.tracker(sim.store_times(),
+                                       transformation=stored_transformation(sim)))
     ordered.extend(extra_trackers)
     adaptive_semi = run.adaptive and sim.stepper.name == "semi-implicit"
     if sim.progress:

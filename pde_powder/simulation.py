@@ -287,15 +287,41 @@ class Simulation:
         """Tracker times every ``every`` s on the grid ``k * every`` of the whole run (s),
         from ``t_start`` on (``after_start``: the first after it); ``until_end``: up to
         run.t_end and then at run.t_end itself, also when it is off the grid (what the
-        run's own trackers and storage use). A run resumed from an interrupted piece
-        (which keeps its state at the interrupt, off that grid) thus stores, tracks and
-        lands its steps where the unbroken run does; pass it as the ``interrupts`` of an
-        extra tracker for the same."""
+        run's own trackers use). A run resumed from an interrupted piece (which keeps its
+        state at the interrupt, off that grid) thus stores, tracks and lands its steps
+        where the unbroken run does; pass it as the ``interrupts`` of an extra tracker for
+        the same."""
         k = (math.floor(self.t_start / every + 1e-9) + 1 if after_start
              else math.ceil(self.t_start / every - 1e-9))
         if until_end:
             return RunTimes(every, k, self.scene.run.t_end)
         return ConstantInterrupts(every, t_start=k * every)
+
+    def store_times(self) -> RunTimes:
+        """When the output file stores a state: every run.save_every s on the grid of the
+        whole run and at run.t_end; a stored time on a square-wave wall switch stores the
+        state just before it (:attr:`before_switch` s earlier), computed with the walls
+        before the switch, and a switch at run.t_end stores both."""
+        run = self.scene.run
+        resumed = self.resumed_from is not None
+        k = (math.floor(self.t_start / run.save_every + 1e-9) + 1 if resumed
+             else math.ceil(self.t_start / run.save_every - 1e-9))
+        # a resumed run does not store its first state again (the file has it)
+        return RunTimes(run.save_every, k, run.t_end, switches=self.breakpoints(),
+                        before=self.before_switch,
+                        t_after=self.t_start if resumed else -math.inf)
+
+    @property
+    def before_switch(self) -> float:
+        """How long (s) before a wall switch a state due at the switch is stored: one step
+        with fixed steps (they land there); with adaptive ones a sliver that puts the
+        walls clearly on the side before the switch (beyond the waveform's switch
+        tolerance, and at least twice run.dt_min)."""
+        run = self.scene.run
+        if not run.adaptive:
+            return self.dt
+        shortest = min((interval for _, interval in self.breakpoints()), default=0.0)
+        return max(1e-8 * shortest, 2 * run.dt_min)
 
     # ------------------------------------------------------------------
     def run(self, extra_trackers=(), solver_options: dict | None = None) -> RunResult:
