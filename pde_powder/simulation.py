@@ -206,7 +206,7 @@ class Simulation:
         return dt if run.adaptive else self._land_on_t_end(dt)
 
     def _land_on_t_end(self, dt: float) -> float:
-        """A fixed step (s) no longer than ``dt`` that divides run.save_every and whose
+        """A fixed step (s) at most ``dt`` that divides run.save_every and whose
         steps also end on run.t_end: py-pde takes a whole number of steps between tracker
         times, so a step that does not divide the last, shorter interval ends the run
         past or before t_end. Shortens the step by at most a factor 2 (else warns)."""

@@ -147,7 +147,7 @@ class WallForceTracker(DiagnosticTracker):
 
 
 class InstabilityGuard(DiagnosticTracker):
-    """Stop the run when the state is no longer valid.
+    """Stop the run when the state is invalid.
 
     Checks that every value is finite and 0 < eps < eps_max. On a violation it
     stores a message in ``.failure`` and raises ``StopIteration``, so py-pde ends

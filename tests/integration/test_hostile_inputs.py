@@ -29,8 +29,8 @@ from pde_powder.simulation import Simulation
 
 SMALL = ["grid.cells=[3,8,4]", "diagnostics.progress=false"]
 # A hang is caught either way; the limit is loose because a worker's first run compiles
-# the numba kernels on a cold cache, which took over 120 s in CI with two pytest-xdist
-# workers compiling side by side on two cores (stop 14).
+# the numba kernels on a cold cache, which takes over 120 s with two pytest-xdist
+# workers compiling side by side on two cores.
 TIME_LIMIT_S = 600
 V0 = 0.13  # wall speed of the built-in scenes (m/s)
 
