@@ -8,6 +8,7 @@ kernel is compiled.
 
 from __future__ import annotations
 
+import logging
 import math
 import warnings
 from pathlib import Path
@@ -26,6 +27,8 @@ from .run_control import (INTERRUPTED_PYPDE, STOP_INTERRUPTED, RunInterrupted, R
 from .scene import Scene, SceneError, plane_cells, scene_to_dict
 from .scene.toml_io import scene_from_toml
 from .stepping import choose_dt, resolve_stepper
+
+_logger = logging.getLogger(__name__)
 
 __all__ = ["INTERRUPTED_PYPDE", "MAX_STEPS", "PARALLEL_MIN_CELLS", "STOP_INTERRUPTED",
            "RunInterrupted", "RunResult", "Simulation", "SimulationUnstable", "run_scene",
@@ -114,6 +117,10 @@ class Simulation:
             self.planes = plane_output(self.grid, plane_cells(scene), self.fields,
                                        at=[p.at for p in scene.diagnostics.planes])
         self.progress = scene.diagnostics.progress if progress is None else progress
+        if run.save_every > run.t_end - self.t_start and self.output is not None:
+            _logger.warning("run.save_every = %g s is longer than the run (from %g s to "
+                            "run.t_end = %g s): %s stores no state between its start and "
+                            "t_end", run.save_every, self.t_start, run.t_end, self.output)
         self.limits = self.initial_limits()
         self.dt = self._choose_dt()
         self._warn_if_above_limit()

@@ -23,11 +23,14 @@ BOX = ["grid.cells=[3,16,5]", "run.save_every=0.01", "diagnostics.progress=false
 PLATES = ["grid.cells=[1,16,1]", "diagnostics.progress=false"]
 
 
-def test_save_interval_longer_than_the_run_stores_the_start_and_t_end(tmp_path):
+def test_save_interval_longer_than_the_run_stores_the_start_and_t_end(tmp_path, caplog):
     scene = load_scene("plates", PLATES + ["run.t_end=0.11"])
     # save_every > t_end (the scene accepts it): only the first state and the one at t_end
     scene = dataclasses.replace(scene, run=dataclasses.replace(scene.run, t_end=0.02))
-    res = Simulation(scene, tmp_path / "p.h5").run()
+    with caplog.at_level(logging.WARNING, logger="pde_powder"):
+        sim = Simulation(scene, tmp_path / "p.h5")
+    assert "run.save_every = 0.11 s is longer than the run" in caplog.text
+    res = sim.run()
     st = read_output(tmp_path / "p.h5")
     np.testing.assert_allclose(st.times, [0.0, 0.02], rtol=0, atol=1e-15)
     np.testing.assert_array_equal(st.data[-1], res.state.data)
