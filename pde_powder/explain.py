@@ -21,24 +21,25 @@ def stored_times(t_start: float, t_end: float, save_every: float, resumed: bool 
 
 
 def step_estimate(sim) -> str:
-    """The number of steps, as text: exact for fixed steps; for an adaptive run a range,
-    the error control sets the count (the fixed step at the initial limits bounds it)."""
+    """The number of steps, as text: exact for fixed steps. For an adaptive run the error
+    control sets the count: the semi-implicit stepper takes between the steps of the
+    largest allowed step (run.dt_max, else the save interval, and the tracker interval)
+    and those of the fixed step at the initial explicit limits, which it steps beyond
+    (a wall switch restarts it small, so not by the whole factor); an explicit stepper
+    stays within its stability limit, which bounds its count from below."""
     run = sim.scene.run
     span = run.t_end - sim.t_start
     if not run.adaptive:
         return f"{max(1, round(span / sim.dt))} steps"
     n_fixed = max(1, math.ceil(span / sim.dt))
-    # the step is capped by run.dt_max (else the save interval) and must land on every
-    # tracker time: that bounds the count from below
-    dt_cap = run.dt_max if run.dt_max is not None else run.save_every
-    n_low = max(1, math.ceil(span / min(dt_cap, sim.tracker_interval())))
+    control = f"adaptive: the error control (run.tolerance = {run.tolerance:g}) sets the count"
     if sim.stepper.name == "semi-implicit":
-        return (f"adaptive: the error control (run.tolerance = {run.tolerance:g}) sets the "
-                f"number of steps, at least ~{n_low}; {n_fixed} at the initial explicit "
-                "limit, which this stepper steps beyond")
-    return (f"adaptive: the error control (run.tolerance = {run.tolerance:g}) sets the "
-            f"number of steps, between ~{min(n_low, n_fixed)} and about {n_fixed} (the "
-            "fixed step at the initial stability limits)")
+        dt_cap = run.dt_max if run.dt_max is not None else run.save_every
+        n_low = max(1, math.ceil(span / min(dt_cap, sim.tracker_interval())))
+        return (f"{control}, between ~{n_low} and about {n_fixed} steps (the fixed step "
+                "at the initial explicit limits)")
+    n_stable = max(1, math.ceil(span * run.cfl / sim.dt))  # steps at the limit itself
+    return f"{control}, at least about {n_stable} steps (the stability limit bounds each step)"
 
 
 def explain(sim) -> str:

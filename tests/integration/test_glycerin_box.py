@@ -67,7 +67,8 @@ def test_mirror_image_half_a_period_later(glycerin_run):
     times = np.array(st.times)
     for t in (1.5 * T, 2 * T):
         i = int(np.argmin(abs(times - t)))
-        j = int(np.argmin(abs(times - t - T / 2)))
+        # (a time due at a wall switch stores the state just before it: pair like with like)
+        j = int(np.argmin(abs(times - times[i] - T / 2)))
         assert abs(times[j] - times[i] - T / 2) < 1e-9
         v_now, v_later = st[i].data[1:], st[j].data[1:]
         assert np.abs(v_now).max() > 0.005

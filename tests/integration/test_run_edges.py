@@ -138,10 +138,11 @@ def test_explain_step_count_against_the_steps_taken(tmp_path, capsys):
     assert main(["run", "paper-box", *sum([["--set", s] for s in adaptive], []), "--no-out",
                  "--explain"]) == 0
     text = capsys.readouterr().out
-    assert "the error control" in text and "sets the number of steps" in text
-    low = int(text.split("at least ~")[1].split(";")[0])
+    assert "the error control" in text and "sets the count" in text
+    bounds = text.split("between ~")[1].split(" steps")[0].split(" and about ")
+    low, high = int(bounds[0]), int(bounds[1])
     res = Simulation(load_scene("paper-box", adaptive)).run()
-    assert res.info["solver"]["semi_implicit"]["steps"] >= low
+    assert low <= res.info["solver"]["semi_implicit"]["steps"] <= high
 
 
 def test_semi_implicit_counts_reach_the_file_and_the_summary(tmp_path, capsys):
