@@ -61,6 +61,10 @@ class Simulation:
 
     Before any array of the grid is allocated, the run's memory is estimated
     (:func:`~pde_powder.preflight.check_memory`) and the output path checked.
+
+    The file stores a state every run.save_every s and the state at run.t_end; a state
+    due on a square-wave wall switch is stored just before it, computed with the walls
+    before the switch (:meth:`store_times`).
     """
 
     #: scene keys a resumed run may change: none changes the equations or the tolerances
