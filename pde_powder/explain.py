@@ -22,11 +22,12 @@ def stored_times(t_start: float, t_end: float, save_every: float, resumed: bool 
 
 def step_estimate(sim) -> str:
     """The number of steps, as text: exact for fixed steps. For an adaptive run the error
-    control sets the count: the semi-implicit stepper takes between the steps of the
-    largest allowed step (run.dt_max, else the save interval, and the tracker interval)
-    and those of the fixed step at the initial explicit limits, which it steps beyond
-    (a wall switch restarts it small, so not by the whole factor); an explicit stepper
-    stays within its stability limit, which bounds its count from below."""
+    control sets the count: the semi-implicit stepper takes at least the steps of the
+    largest allowed step (run.dt_max, else the save interval, and the tracker interval);
+    the count of the fixed step at the initial explicit limits is given for comparison
+    (on fine grids it steps far beyond them, on coarse ones the error control can take
+    more). An explicit stepper stays within its stability limit, which bounds its count
+    from below."""
     run = sim.scene.run
     span = run.t_end - sim.t_start
     if not run.adaptive:
@@ -36,8 +37,8 @@ def step_estimate(sim) -> str:
     if sim.stepper.name == "semi-implicit":
         dt_cap = run.dt_max if run.dt_max is not None else run.save_every
         n_low = max(1, math.ceil(span / min(dt_cap, sim.tracker_interval())))
-        return (f"{control}, between ~{n_low} and about {n_fixed} steps (the fixed step "
-                "at the initial explicit limits)")
+        return (f"{control}, at least {n_low} steps; the fixed step at the initial explicit "
+                f"limits would take {n_fixed}, which this stepper steps beyond")
     n_stable = max(1, math.ceil(span * run.cfl / sim.dt))  # steps at the limit itself
     return f"{control}, at least about {n_stable} steps (the stability limit bounds each step)"
 

@@ -139,10 +139,9 @@ def test_explain_step_count_against_the_steps_taken(tmp_path, capsys):
                  "--explain"]) == 0
     text = capsys.readouterr().out
     assert "the error control" in text and "sets the count" in text
-    bounds = text.split("between ~")[1].split(" steps")[0].split(" and about ")
-    low, high = int(bounds[0]), int(bounds[1])
+    low = int(text.split("sets the count, at least ")[1].split(" steps")[0])
     res = Simulation(load_scene("paper-box", adaptive)).run()
-    assert low <= res.info["solver"]["semi_implicit"]["steps"] <= high
+    assert low <= res.info["solver"]["semi_implicit"]["steps"]
 
 
 def test_semi_implicit_counts_reach_the_file_and_the_summary(tmp_path, capsys):
