@@ -22,9 +22,10 @@ def _duration(seconds: float) -> str:
 
 
 def progress_line(phase: str, t: float, t_start: float, t_end: float, wall: float,
-                  rate: float | None) -> str:
+                  rate: float | None, final: bool = False) -> str:
     """One status line: phase, simulated time against t_end (s), percent, wall time,
-    simulated s per wall s and the estimated time left (from ``rate``, sim s / wall s)."""
+    simulated s per wall s and the estimated time left (from ``rate``, sim s / wall s);
+    ``final``: the rate over the whole run (compile included), no time left."""
     span = t_end - t_start
     frac = 0.0 if span <= 0 else min(1.0, max(0.0, (t - t_start) / span))
     width = 20
@@ -32,7 +33,10 @@ def progress_line(phase: str, t: float, t_start: float, t_end: float, wall: floa
     bar = "#" * filled + "-" * (width - filled)
     text = f"{phase:10s} [{bar}] {100 * frac:5.1f}%  t = {t:.4g}/{t_end:.4g} s  " \
            f"wall {_duration(wall)}"
-    if rate is not None and rate > 0:
+    if final:
+        if rate is not None and rate > 0:
+            text += f"  {rate:.3g} sim s/wall s overall"
+    elif rate is not None and rate > 0:
         text += f"  {rate:.3g} sim s/wall s  ETA {_duration((t_end - t) / rate)}"
     return text
 
@@ -97,5 +101,5 @@ class RunProgress(TrackerBase):
             else "stopped"
         span = self.t_last - self.t_start
         self._show(progress_line(phase, self.t_last, self.t_start, self.t_end, wall,
-                                 span / wall if wall > 0 else None), final=True)
+                                 span / wall if wall > 0 else None, final=True), final=True)
         super().finalize(info)
