@@ -9,9 +9,10 @@ name it. Each offers three equivalent implementations of one rule:
 - ``kernel_code`` (integer kind and parameter vector read by our fused kernel,
   which evaluates the waveform of time inside the compiled rate).
 
-Rules (ghost cell g, adjacent cell a, face value = mean of the two):
-- moving wall: v_g = 2 w(t) - v_a with w(t) = speed * s(t) * direction, so the
-  fluid at the wall moves with it (no slip relative to the wall);
+All three read the one ghost rule of :mod:`pde_powder.physics.wall_rules` (ghost cell g,
+adjacent cell a, face value = mean of the two):
+- moving wall (kind ``wall``): v_g = 2 w(t) - v_a with w(t) = speed * s(t) * direction,
+  so the fluid at the wall moves with it (no slip relative to the wall);
 - no-slip static wall: a moving wall with speed 0;
 - free surface (flat, impermeable, shear free): normal component v_g = -v_a,
   tangential components v_g = v_a.
@@ -27,8 +28,8 @@ import numpy as np
 from numba.extending import register_jitable
 from pde.grids.boundaries.local import BCBase
 
-from ..physics.fv_kernel import BC_FREE_SURFACE, BC_WALL, fill_side_np
 from ..physics.waveforms import WAVEFORM_CODES, waveform_value, waveform_value_np
+from ..physics.wall_rules import BC_FREE_SURFACE, BC_WALL, fill_side_np, ghost_value
 
 
 class PowderWallBC(BCBase):
@@ -102,7 +103,6 @@ class PowderWallBC(BCBase):
         axis = self.axis
         speed, d0, d1, d2 = float(par[0]), float(par[1]), float(par[2]), float(par[3])
         code, period, phase = int(par[4]), float(par[5]), float(par[6])
-        is_wall = kind == BC_WALL
 
         @register_jitable
         def virtual_point(arr, idx, args):
@@ -111,13 +111,7 @@ class PowderWallBC(BCBase):
             s = waveform_value(code, t, period, phase)
             d = (d0, d1, d2)
             for c in range(3):
-                val = arr[(c,) + idx]
-                if is_wall:
-                    out[c] = 2.0 * speed * s * d[c] - val
-                elif c == axis:
-                    out[c] = -val
-                else:
-                    out[c] = val
+                out[c] = ghost_value(kind, c == axis, arr[(c,) + idx], speed * s * d[c])
             return out
 
         return virtual_point

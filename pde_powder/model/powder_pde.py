@@ -28,6 +28,7 @@ from pde.pdes.base import PDEBase
 from ..boundaries import bc_data_for_wall
 from ..boundaries.walls import PowderWallBC
 from ..physics import fv_kernel as K
+from ..physics import materials, wall_rules
 from ..physics.rate_variants import RateTerms, specialised_rate
 from ..physics.rheology import dpressure_deps_np, frictional_viscosities_np
 
@@ -42,27 +43,36 @@ def make_grid(scene) -> CartesianGrid:
 
 
 def pack_material(material) -> np.ndarray:
-    """Material parameters as the float vector the kernel reads (see fv_kernel MAT_*)."""
-    mat = np.zeros(K.MAT_SIZE)
-    mat[K.MAT_RHO_S] = material.rho_s
-    mat[K.MAT_VISCOUS] = 1.0
-    if material.kind == "powder":
-        mat[K.MAT_KIND] = K.KIND_POWDER
-        mat[K.MAT_FR] = material.Fr
-        mat[K.MAT_EPS_MIN] = material.eps_min
-        mat[K.MAT_EPS_MAX] = material.eps_max
-        mat[K.MAT_ETA] = material.eta
-        mat[K.MAT_P] = material.p
-        mat[K.MAT_DELTA] = material.delta
-        mat[K.MAT_SIN_PHI] = math.sin(math.radians(material.phi_deg))
-        mat[K.MAT_GDOT_MIN] = material.gdot_min
-        mat[K.MAT_MU_CAP] = material.mu_cap or 0.0
-    else:
-        mat[K.MAT_KIND] = K.KIND_NEWTONIAN
-        mat[K.MAT_MU_N] = material.mu
-        mat[K.MAT_C] = material.sound_speed
-        mat[K.MAT_EPS0] = material.eps0
-    return mat
+    """Material parameters as the float vector the kernels read (the packing of its kind in
+    :data:`pde_powder.physics.materials.MATERIAL_KINDS`; MAT_* indices there)."""
+    return materials.pack_material(material)
+
+
+def pack_boundaries(bcs) -> tuple[np.ndarray, np.ndarray]:
+    """(bc_kind (6,), bc_par (6, 7)) of py-pde boundary conditions ``bcs`` of the velocity,
+    each side periodic or a :class:`~pde_powder.boundaries.walls.PowderWallBC`; the codes are
+    checked against :data:`pde_powder.physics.wall_rules.WALL_KINDS`."""
+    kind = np.zeros(6, dtype=np.int64)
+    par = np.zeros((6, wall_rules.BC_PAR_SIZE))
+    par[:, 1] = 1.0
+    par[:, 5] = 1.0
+    for axis, bc_axis in enumerate(bcs):
+        for upper, bc in ((False, bc_axis.low), (True, bc_axis.high)):
+            side = 2 * axis + int(upper)
+            if bc.periodic:
+                kind[side] = wall_rules.BC_PERIODIC
+            elif isinstance(bc, PowderWallBC):
+                kind[side], par[side] = bc.kernel_code()
+            else:
+                raise TypeError(
+                    f"side {SIDES[side]}: {bc!r} is not a pde_powder boundary operator; "
+                    "use moving_wall, no_slip, free_surface or periodic"
+                )
+    try:
+        wall_rules.check_boundary_codes(kind, par)
+    except ValueError as err:
+        raise ValueError(f"boundary codes of the walls {SIDES}: {err}") from None
+    return kind, par
 
 
 class PowderFlowPDE(PDEBase):
@@ -121,26 +131,11 @@ class PowderFlowPDE(PDEBase):
         return grid.get_boundary_conditions(data, rank=1)
 
     def kernel_codes(self, grid: CartesianGrid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(dx, bc_kind, bc_par) arrays for the fused kernel on ``grid``."""
+        """(dx, bc_kind, bc_par) arrays for the fused kernel on ``grid`` (unknown boundary
+        codes raise ValueError here, before any kernel is built)."""
         key = (grid.shape, tuple(grid.axes_bounds), tuple(grid.periodic))
         if key not in self._codes_cache:
-            bcs = self.velocity_bcs(grid)
-            kind = np.zeros(6, dtype=np.int64)
-            par = np.zeros((6, 7))
-            par[:, 1] = 1.0
-            par[:, 5] = 1.0
-            for axis, bc_axis in enumerate(bcs):
-                for upper, bc in ((False, bc_axis.low), (True, bc_axis.high)):
-                    side = 2 * axis + int(upper)
-                    if bc.periodic:
-                        kind[side] = K.BC_PERIODIC
-                    elif isinstance(bc, PowderWallBC):
-                        kind[side], par[side] = bc.kernel_code()
-                    else:
-                        raise TypeError(
-                            f"side {SIDES[side]}: {bc!r} is not a pde_powder boundary operator; "
-                            "use moving_wall, no_slip, free_surface or periodic"
-                        )
+            kind, par = pack_boundaries(self.velocity_bcs(grid))
             dx = np.array(grid.discretization, dtype=float)
             self._codes_cache[key] = (dx, kind, par)
         return self._codes_cache[key]

@@ -1,22 +1,38 @@
-"""Template of the scene-specialised fused rate (see :mod:`.rate_variants`).
+"""The compiled fused rate: the full kernel, and the template of its scene-specialised
+variants (see :mod:`.rate_variants`).
 
-The same finite-volume scheme as :func:`pde_powder.physics.fv_kernel.evolution_rate`
-(same face stencil, same expression order), with the terms a scene does not need
-removed at compile time. The term switches are the module constants between the
-``>>> terms`` / ``<<< terms`` markers below; numba freezes module globals as
-compile-time constants, so every ``if FLAG:`` is folded away by the compiler and a
-variant carries no branch for a dropped term. :mod:`.rate_variants` writes one copy
-of this file per switch combination into the numba cache folder, imports it and
-lets numba cache it on disk like any other module (``cache=True`` does not work for
-closures built at run time; a real file per combination does).
+Discretisation (cell-centred, collocated, conservative):
 
-As written here (all switches on, powder) the module is the full rate and is used by
-the tests as one more variant.
+- the state is padded by one ghost layer; ghost cells are filled axis by axis over the
+  full extent of the other axes (:mod:`.wall_rules`), so edge and corner ghosts hold the
+  boundary condition of the later axis applied to the ghost of the earlier one (exactly
+  the periodic image where an axis is periodic);
+- every face carries a mass flux ``eps_f u_n`` and a momentum flux
+  ``rho_s eps_f u_n v_f + T_f . n``; ``T_f`` is built from the velocity gradient *at the
+  face* (:mod:`.face_stencil`), so viscosities live on faces, momentum is conserved and the
+  velocity has no odd-even decoupling; the face pressure is the mean of the two cell
+  pressures; the laws come from :mod:`.materials`;
+- non-periodic boundaries are impermeable: their mass and advective fluxes are exactly
+  zero, so the total mass changes only by round-off;
+- the velocity rate follows from the momentum rate by the discrete product rule:
+  ``dv/dt = (R_m / rho_s - v deps/dt) / eps + g``.
+
+The term switches are the module constants between the ``>>> terms`` / ``<<< terms``
+markers below; numba freezes module globals as compile-time constants, so every
+``if FLAG:`` is folded away by the compiler and a variant carries no branch for a dropped
+term. :mod:`.rate_variants` writes one copy of this file per switch combination into the
+numba cache folder, imports it and lets numba cache it on disk like any other module
+(``cache=True`` does not work for closures built at run time; a real file per
+combination does).
+
+As written here (every term on, material and walls read at run time) the module is the
+full kernel, :func:`pde_powder.physics.fv_kernel.evolution_rate`; its numpy twin is
+:func:`pde_powder.physics.fv_kernel.evolution_rate_np`.
 
 Switches:
 
-- ``POWDER``: frictional powder (pressure law, J2, frictional viscosities) or
-  Newtonian fluid (weakly compressible pressure, constant mu, no invariants);
+- ``MATERIAL``: the kind code of :mod:`.materials` (pressure law and viscosities), or -1:
+  read ``mat[MAT_KIND]`` at run time (one branch per face);
 - ``GRAVITY``: add the body force g (m/s^2);
 - ``ADVECTION``: the inertial transport ``rho_s eps_f u_n v_f`` of momentum and the
   product-rule term ``-v deps/dt`` (both off together: Stokes flow, ``rho eps dv/dt =
@@ -26,7 +42,8 @@ Switches:
 - ``AXES[a]``: a face loop along axis a. An axis with one cell that is periodic has
   no variation, so its face fluxes cancel exactly and its tangential derivatives
   vanish exactly: the loop, the derivative column and its ghost layer are skipped;
-- ``PERIODIC[a]``: periodic axis (ghost copy, no wall masking of the mass flux);
+- ``PERIODIC[a]``: periodic axis (ghost copy, no wall masking of the mass flux), or, with
+  ``PERIODIC_AT_RUN_TIME``, read from ``bc_kind`` at every call;
 - ``COMPONENTS[c]``: velocity component c is evolved; a dropped component is one that
   stays identically zero (its rate is written as 0).
 """
@@ -36,37 +53,29 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from pde_powder.physics.fv_kernel import (
-    MAT_C,
-    MAT_DELTA,
-    MAT_EPS0,
-    MAT_EPS_MAX,
-    MAT_EPS_MIN,
-    MAT_ETA,
-    MAT_FR,
-    MAT_GDOT_MIN,
-    MAT_MU_CAP,
-    MAT_MU_N,
-    MAT_P,
+from pde_powder.physics.face_stencil import (
+    face_layout,
+    normal_derivative,
+    shear_flux,
+    tangential_derivative,
+)
+from pde_powder.physics.materials import (
+    MAT_KIND,
     MAT_RHO_S,
-    MAT_SIN_PHI,
     MAT_VISCOUS,
-    _face_layout,
-    _fill_side,
+    material_pressure,
+    material_viscosities,
+    valid_material,
 )
-from pde_powder.physics.rheology import (
-    frictional_viscosities,
-    j2_invariant,
-    pressure,
-    pressure_newtonian,
-)
+from pde_powder.physics.wall_rules import BC_PERIODIC, fill_side
 
 # >>> terms (rewritten in every generated variant by rate_variants.render_variant)
-POWDER = True
+MATERIAL = -1
 GRAVITY = True
 ADVECTION = True
 CONTINUITY = True
 AXES = (True, True, True)
+PERIODIC_AT_RUN_TIME = True
 PERIODIC = (False, False, False)
 COMPONENTS = (True, True, True)
 # <<< terms
@@ -78,11 +87,28 @@ ALL_AXES = AXES[0] and AXES[1] and AXES[2]
 ALL_COMPONENTS = COMPONENTS[0] and COMPONENTS[1] and COMPONENTS[2]
 
 
+@numba.njit(inline="always", cache=True)
+def _periodic(axis, bc_kind):
+    """True if ``axis`` is periodic (a constant unless ``PERIODIC_AT_RUN_TIME``)."""
+    if PERIODIC_AT_RUN_TIME:
+        return bc_kind[2 * axis] == BC_PERIODIC
+    return PERIODIC[axis]
+
+
+@numba.njit(inline="always", cache=True)
+def _material_kind(mat):
+    """The material kind code (a constant unless ``MATERIAL`` is -1)."""
+    if MATERIAL < 0:
+        return int(mat[MAT_KIND])
+    return MATERIAL
+
+
 @numba.njit(cache=True)
 def fill_ghosts(pad, t, bc_kind, bc_par):
-    """Ghost cells of the padded state ``pad`` (4, nx+2, ny+2, nz+2) at time ``t`` (s),
-    as :func:`fv_kernel.fill_ghosts`, for the axes that have a face loop only (the
-    ghost layer of a skipped axis is never read)."""
+    """Fill the ghost cells (faces, edges, corners) of the padded state ``pad``
+    (4, nx+2, ny+2, nz+2; interior eps and v) at time ``t`` (s) for the axes that have a
+    face loop (the ghost layer of a skipped axis is never read); ``bc_kind``, ``bc_par``:
+    side codes and parameters of :mod:`.wall_rules` (an unknown code raises ValueError)."""
     for axis in range(3):
         if not (ALL_AXES or AXES[axis]):
             continue
@@ -93,71 +119,52 @@ def fill_ghosts(pad, t, bc_kind, bc_par):
         else:
             view = pad.transpose(0, 3, 2, 1)
         n = view.shape[1] - 2
-        if PERIODIC[axis]:
+        if _periodic(axis, bc_kind):
             view[:, 0] = view[:, n]
             view[:, n + 1] = view[:, 1]
         else:
-            _fill_side(view, axis, False, bc_kind[2 * axis], bc_par[2 * axis], t)
-            _fill_side(view, axis, True, bc_kind[2 * axis + 1], bc_par[2 * axis + 1], t)
-
-
-@numba.njit(inline="always", cache=True)
-def _pressure(eps, mat):
-    """Pressure (Pa) at volume fraction ``eps``; the material kind is a constant."""
-    if POWDER:
-        return pressure(eps, mat[MAT_FR], mat[MAT_EPS_MIN], mat[MAT_EPS_MAX], mat[MAT_ETA],
-                        mat[MAT_P], mat[MAT_DELTA])
-    return pressure_newtonian(eps, mat[MAT_RHO_S], mat[MAT_C], mat[MAT_EPS0])
-
-
-@numba.njit(inline="always", cache=True)
-def _viscosity(grad, divv, p_f, mat):
-    """(mu, kap) in Pa s on a face; the Newtonian variant computes no invariant."""
-    if POWDER:
-        j2 = j2_invariant(
-            grad[0, 0], grad[1, 1], grad[2, 2],
-            0.5 * (grad[0, 1] + grad[1, 0]),
-            0.5 * (grad[1, 2] + grad[2, 1]),
-            0.5 * (grad[0, 2] + grad[2, 0]),
-        )
-        return frictional_viscosities(p_f, j2, divv, mat[MAT_SIN_PHI], mat[MAT_GDOT_MIN],
-                                      mat[MAT_MU_CAP])
-    return mat[MAT_MU_N], 0.0
+            fill_side(view, axis, False, bc_kind[2 * axis], bc_par[2 * axis], t)
+            fill_side(view, axis, True, bc_kind[2 * axis + 1], bc_par[2 * axis + 1], t)
 
 
 @numba.njit(inline="always", cache=True)
 def _gradient(flat, L, R, a, strides, inv_dx, grad):
     """grad[c, b] = d v_c / d x_b (1/s) on the face between flat cells L and R (normal
-    a), the stencil of :func:`fv_kernel._face_gradient`; entries of skipped axes and
-    components are left untouched (the caller keeps them 0)."""
+    a), with the stencil of :mod:`.face_stencil`; entries of skipped axes and components
+    are left untouched (the caller keeps them 0)."""
     for b in range(3):
         if not (ALL_AXES or AXES[b]):
             continue
         if b == a:
             for c in range(3):
                 if ALL_COMPONENTS or COMPONENTS[c]:
-                    grad[c, b] = (flat[1 + c, R] - flat[1 + c, L]) * inv_dx[b]
+                    grad[c, b] = normal_derivative(flat[1 + c, L], flat[1 + c, R], inv_dx[b])
         else:
             sb = strides[b]
             for c in range(3):
                 if ALL_COMPONENTS or COMPONENTS[c]:
-                    grad[c, b] = 0.25 * inv_dx[b] * (
-                        flat[1 + c, L + sb] - flat[1 + c, L - sb]
-                        + flat[1 + c, R + sb] - flat[1 + c, R - sb]
-                    )
+                    grad[c, b] = tangential_derivative(
+                        flat[1 + c, L - sb], flat[1 + c, L + sb],
+                        flat[1 + c, R - sb], flat[1 + c, R + sb], inv_dx[b])
 
 
 @numba.njit(cache=True, parallel=True)
-def _faces_along(a, flat, pcell, shape, inv_dx, mat, flux):
+def _faces_along(a, flat, pcell, shape, inv_dx, mat, bc_kind, flux):
     """Fluxes through the faces normal to axis ``a`` into ``flux`` (4, nf0, nf1, nf2):
-    row 0 volume-fraction flux (m/s), rows 1..3 momentum flux (Pa)."""
-    st0, st1, sa, o0, o1, o2 = _face_layout(a, shape)
+    row 0 volume-fraction flux (m/s), rows 1..3 momentum flux (Pa).
+
+    The face gradient is held in a 3x3 array per face here: the flux needs all nine entries
+    (the invariant, the divergence, three stress rows), and the loop runs over every term of
+    the rate. :mod:`.viscous_ops` computes the same entries as scalars from 1D rows, which
+    that loop's vectorisation needs (face_stencil.py says why the loops are two)."""
+    st0, st1, sa, o0, o1, o2 = face_layout(a, shape)
     strides = (st0, st1, 1)
     nf0, nf1, nf2 = flux.shape[1], flux.shape[2], flux.shape[3]
     n_a = shape[a]
     rho_s = mat[MAT_RHO_S]
     viscous = mat[MAT_VISCOUS] != 0.0
-    wall = not PERIODIC[a]
+    wall = not _periodic(a, bc_kind)
+    kind = _material_kind(mat)
     for i in numba.prange(nf0):
         # entries of skipped axes and components are never written: they must be 0
         grad = np.empty((3, 3)) if ALL_AXES and ALL_COMPONENTS else np.zeros((3, 3))
@@ -170,7 +177,10 @@ def _faces_along(a, flat, pcell, shape, inv_dx, mat, flux):
                 _gradient(flat, L, R, a, strides, inv_dx, grad)
                 divv = grad[0, 0] + grad[1, 1] + grad[2, 2]
                 p_f = 0.5 * (pcell[L] + pcell[R])
-                mu, kap = _viscosity(grad, divv, p_f, mat)
+                mu, kap = material_viscosities(
+                    kind, grad[0, 0], grad[1, 1], grad[2, 2], 0.5 * (grad[0, 1] + grad[1, 0]),
+                    0.5 * (grad[1, 2] + grad[2, 1]), 0.5 * (grad[0, 2] + grad[2, 0]), divv,
+                    p_f, mat)
                 if not viscous:
                     mu = 0.0
                     kap = 0.0
@@ -184,7 +194,8 @@ def _faces_along(a, flat, pcell, shape, inv_dx, mat, flux):
                 for c in range(3):
                     if not (ALL_COMPONENTS or COMPONENTS[c]):
                         continue
-                    t_ac = -mu * (grad[a, c] + grad[c, a])
+                    # T_ac = P delta_ac + 2 mu D_ac - lam divv delta_ac, D = -sym(grad v)
+                    t_ac = shear_flux(mu, grad[a, c], grad[c, a])
                     if c == a:
                         t_ac += p_f - lam * divv
                     if ADVECTION:
@@ -195,10 +206,11 @@ def _faces_along(a, flat, pcell, shape, inv_dx, mat, flux):
 
 
 @numba.njit(cache=True)
-def _cell_pressures(flat, mat, out):
-    """Pressure (Pa) of every padded cell from its eps."""
+def cell_pressure(flat, mat, out):
+    """Pressure (Pa) of every padded cell of ``flat`` (4, n) from its eps, into ``out``."""
+    kind = _material_kind(mat)
     for idx in range(flat.shape[1]):
-        out[idx] = _pressure(flat[0, idx], mat)
+        out[idx] = material_pressure(kind, flat[0, idx], mat)
 
 
 @numba.njit(cache=True)
@@ -206,32 +218,35 @@ def face_fluxes(state, t, dx, mat, bc_kind, bc_par, fx, fy, fz):
     """Face fluxes of ``state`` (4, nx, ny, nz) at ``t`` (s) into ``fx`` (4, nx+1, ny, nz),
     ``fy`` (4, nx, ny+1, nz), ``fz`` (4, nx, ny, nz+1) for the axes in ``AXES`` (the
     arrays of a skipped axis are not touched). Row 0: volume-fraction flux (m/s),
-    rows 1..3: momentum flux (Pa); rows of dropped components are not written."""
+    rows 1..3: momentum flux (Pa); rows of dropped components are not written.
+    An unregistered material or boundary code raises ValueError."""
+    if not valid_material(_material_kind(mat)):
+        raise ValueError("unknown material code mat[MAT_KIND] (see materials.MATERIAL_KINDS)")
     n0, n1, n2 = state.shape[1], state.shape[2], state.shape[3]
     pad = np.empty((4, n0 + 2, n1 + 2, n2 + 2))
     pad[:, 1:-1, 1:-1, 1:-1] = state
     fill_ghosts(pad, t, bc_kind, bc_par)
     flat = pad.reshape((4, -1))
     pcell = np.empty(flat.shape[1])
-    _cell_pressures(flat, mat, pcell)
+    cell_pressure(flat, mat, pcell)
     inv_dx = 1.0 / dx
     shape = (n0, n1, n2)
     if AXES[0]:
-        _faces_along(0, flat, pcell, shape, inv_dx, mat, fx)
+        _faces_along(0, flat, pcell, shape, inv_dx, mat, bc_kind, fx)
     if AXES[1]:
-        _faces_along(1, flat, pcell, shape, inv_dx, mat, fy)
+        _faces_along(1, flat, pcell, shape, inv_dx, mat, bc_kind, fy)
     if AXES[2]:
-        _faces_along(2, flat, pcell, shape, inv_dx, mat, fz)
+        _faces_along(2, flat, pcell, shape, inv_dx, mat, bc_kind, fz)
 
 
 @numba.njit(inline="always", cache=True)
 def _flux_difference(fx, fy, fz, c, i, j, k, ix, iy, iz):
     """Sum over the active axes of (flux out - flux in) / dx of row c at cell (i, j, k),
-    in the full kernel's order and form (x, then y, then z)."""
+    in the order x, then y, then z."""
     if ALL_AXES:
-        # the full kernel's expression as is: the sum started at 0.0 below made the whole
-        # glycerin-box rate 5 % slower than the full kernel (0.0 + x is not folded, for
-        # signed zeros, and the loop compiles differently)
+        # one expression: the sum started at 0.0 below made the whole glycerin-box rate
+        # 5 % slower (0.0 + x is not folded, for signed zeros, and the loop compiles
+        # differently)
         return ((fx[c, i + 1, j, k] - fx[c, i, j, k]) * ix
                 + (fy[c, i, j + 1, k] - fy[c, i, j, k]) * iy
                 + (fz[c, i, j, k + 1] - fz[c, i, j, k]) * iz)
@@ -249,9 +264,13 @@ def _flux_difference(fx, fy, fz, c, i, j, k, ix, iy, iz):
 def evolution_rate(state, t, dx, gravity, mat, bc_kind, bc_par):
     """d[eps, v]/dt (1/s, m/s^2), shape of ``state``, with this variant's terms.
 
-    Same arguments as :func:`pde_powder.physics.fv_kernel.evolution_rate`: state (4, nx,
-    ny, nz) of eps and v (m/s), t (s), dx (3,) cell sizes (m), gravity (3,) (m/s^2),
-    packed material and boundary codes.
+    Args:
+        state: array (4, nx, ny, nz): eps, v_x, v_y, v_z (m/s)
+        t (float): time (s)
+        dx: array (3,) of cell sizes (m)
+        gravity: array (3,) (m/s^2)
+        mat, bc_kind, bc_par: packed material (:mod:`.materials`) and boundary codes
+            (:mod:`.wall_rules`)
     """
     n0, n1, n2 = state.shape[1], state.shape[2], state.shape[3]
     # a skipped axis gets an empty flux array: nothing is computed or read there

@@ -20,9 +20,11 @@ from a literal reading of the paper:
 - Sign convention: compression positive, ``T = -sigma``, ``D = -sym(grad v)``,
   ``T = P I + 2 mu D - lam (div v) I`` with ``lam = kap - 2/3 mu``.
 
-Division guards: if ``q == 0`` (only possible with ``gdot_min == 0`` at rest) the
-viscosities are infinite where ``P > 0`` (then capped by ``mu_cap`` if given) and 0
-where ``P == 0``. ``delta == 0`` with ``eps >= eps_max`` is not guarded.
+Division guard: ``q`` is floored at ``Q_FLOOR`` (1e-12 1/s), so the viscosities stay
+finite (and the fluxes free of 0 * inf) where ``q`` vanishes, which only a kernel called
+with ``gdot_min == 0`` at rest can reach (a scene requires ``gdot_min > 0``); there
+``mu = P sin^2(phi) / Q_FLOOR`` unless ``mu_cap`` caps it. ``delta == 0`` with
+``eps >= eps_max`` is not guarded.
 """
 
 from __future__ import annotations
@@ -31,6 +33,9 @@ import math
 
 import numba
 import numpy as np
+
+Q_FLOOR = 1e-12
+"""float: floor (1/s) of the strain-rate norm q in the viscosities (module docstring)"""
 
 # ---------------------------------------------------------------------------
 # pressure laws
@@ -182,17 +187,12 @@ def frictional_viscosities(P, J2, divv, sin_phi, gdot_min, mu_cap):
     """
     s2 = sin_phi * sin_phi
     q = math.sqrt(4.0 * s2 * J2 + divv * divv + gdot_min * gdot_min)
-    if q > 0.0:
-        mu = P * s2 / q
-        kap = P / q
-    else:  # at rest with gdot_min == 0
-        mu = math.inf if P * s2 > 0.0 else 0.0
-        kap = math.inf if P > 0.0 else 0.0
+    if q < Q_FLOOR:  # at rest with gdot_min == 0 (direct calls only)
+        q = Q_FLOOR
+    mu = P * s2 / q
+    kap = P / q
     if mu_cap > 0.0 and mu > mu_cap:
-        if math.isinf(mu):
-            kap = mu_cap / s2
-        else:
-            kap = kap * (mu_cap / mu)
+        kap = kap * (mu_cap / mu)
         mu = mu_cap
     return mu, kap
 
@@ -202,16 +202,14 @@ def frictional_viscosities_np(P, J2, divv, sin_phi, gdot_min, mu_cap):
     P = np.asarray(P, dtype=float)
     s2 = sin_phi**2
     q = np.sqrt(4.0 * s2 * np.asarray(J2, dtype=float) + np.square(divv) + gdot_min**2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        q_pos = q > 0.0
-        qs = np.where(q_pos, q, 1.0)
-        mu = np.where(q_pos, P * s2 / qs, np.where(P * s2 > 0.0, np.inf, 0.0))
-        kap = np.where(q_pos, P / qs, np.where(P > 0.0, np.inf, 0.0))
-        if mu_cap is not None and np.any(np.asarray(mu_cap) > 0.0):
-            capped = (np.asarray(mu_cap) > 0.0) & (mu > mu_cap)
-            kap_capped = np.where(np.isinf(mu), mu_cap / s2, kap * (mu_cap / mu))
-            kap = np.where(capped, kap_capped, kap)
-            mu = np.where(capped, mu_cap, mu)
+    q = np.maximum(q, Q_FLOOR)
+    mu = P * s2 / q
+    kap = P / q
+    if mu_cap is not None and np.any(np.asarray(mu_cap) > 0.0):
+        capped = (np.asarray(mu_cap) > 0.0) & (mu > mu_cap)
+        with np.errstate(divide="ignore", invalid="ignore"):  # mu = 0 where not capped
+            kap = np.where(capped, kap * (mu_cap / mu), kap)
+        mu = np.where(capped, mu_cap, mu)
     return mu, kap
 
 

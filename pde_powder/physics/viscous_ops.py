@@ -5,8 +5,7 @@ With the face viscosities (mu, kap) fixed, the viscous force density
     f(v) = -div(T_visc),  T_visc = -mu (grad v + grad v^T) - (kap - 2/3 mu) (div v) I
 
 is linear in v (affine once the wall velocities enter through the ghost cells). It
-uses exactly the face-gradient stencil of the fused kernel
-(:mod:`pde_powder.physics.fv_kernel`), so with viscosities taken from the same v it
+uses exactly the face stencil of the fused kernel (:mod:`.face_stencil`), so with viscosities taken from the same v it
 equals the viscous part of the fused rate; the tests use the fused kernel's numpy
 twin (full rate minus the rate without viscous stress) as the independent reference.
 
@@ -21,19 +20,10 @@ import math
 import numba
 import numpy as np
 
-from .fv_kernel import (
-    BC_PERIODIC,
-    KIND_POWDER,
-    MAT_GDOT_MIN,
-    MAT_KIND,
-    MAT_MU_CAP,
-    MAT_MU_N,
-    MAT_SIN_PHI,
-    _face_layout,
-    cell_pressure,
-    fill_ghosts,
-)
-from .rheology import frictional_viscosities, j2_invariant
+from .face_stencil import face_layout, normal_derivative, shear_flux, tangential_derivative
+from .fv_reduced import cell_pressure, fill_ghosts
+from .materials import KIND_POWDER, MAT_KIND, MAT_MU_CAP, MAT_SIN_PHI, material_viscosities
+from .wall_rules import BC_PERIODIC
 
 
 @numba.njit(inline="always", cache=True)
@@ -51,12 +41,11 @@ def _sym_index(p, q):
 @numba.njit(inline="always", cache=True)
 def _grad_entry(row, L, R, b, a, sb, ib):
     """d v_c / d x_b on the face between flat cells L and R (normal ``a``) from the row
-    ``row`` of component c: the same operations, in the same order, as
-    :func:`~pde_powder.physics.fv_kernel._face_gradient` (``sb`` the stride of axis b,
-    ``ib`` 1/dx_b)."""
+    ``row`` of component c, with the stencil of :mod:`.face_stencil` (``sb`` the stride of
+    axis b, ``ib`` 1/dx_b)."""
     if b == a:
-        return (row[R] - row[L]) * ib
-    return 0.25 * ib * (row[L + sb] - row[L - sb] + row[R + sb] - row[R - sb])
+        return normal_derivative(row[L], row[R], ib)
+    return tangential_derivative(row[L - sb], row[L + sb], row[R - sb], row[R + sb], ib)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -71,16 +60,18 @@ def _face_viscosities(a, flat, pcell, shape, inv_dx, mat, visc, tens):
     capped, P = 0 or q = 0): there the tangent is the frozen-viscosity operator.
 
     The nine gradient entries are scalars computed from 1D rows of ``flat`` (as in
-    :func:`_viscous_flux`), with the operations of ``_face_gradient`` and
-    ``_face_viscosity``, so the result is the fused kernel's to the last bit."""
-    st0, st1, sa, o0, o1, o2 = _face_layout(a, shape)
+    :func:`_viscous_flux`) with the stencil of :mod:`.face_stencil` and the laws of
+    :mod:`.materials`, so the result is the fused kernel's to the last bit. This loop is not
+    the fused kernel's (:mod:`.fv_reduced`): that one keeps a 3x3 gradient array per face,
+    and with it (2D indexing of a runtime row) this loop took about twice as long."""
+    st0, st1, sa, o0, o1, o2 = face_layout(a, shape)
     nf0, nf1, nf2 = visc.shape[1], visc.shape[2], visc.shape[3]
-    powder = mat[MAT_KIND] == KIND_POWDER
+    kind = int(mat[MAT_KIND])
+    # the flow direction N below is the frictional law's; other kinds get N = 0
+    powder = kind == KIND_POWDER
     sin_phi = mat[MAT_SIN_PHI]
     s2 = sin_phi * sin_phi
     mu_cap = mat[MAT_MU_CAP]
-    gdot_min = mat[MAT_GDOT_MIN]
-    mu_n = mat[MAT_MU_N]
     i0, i1, i2 = inv_dx[0], inv_dx[1], inv_dx[2]
     # 1D rows: with 2D indexing of a runtime row the loop took about twice as long
     u0, u1, u2 = flat[1], flat[2], flat[3]
@@ -102,13 +93,9 @@ def _face_viscosities(a, flat, pcell, shape, inv_dx, mat, visc, tens):
                 g22 = _grad_entry(u2, L, R, 2, a, 1, i2)
                 divv = g00 + g11 + g22
                 p_f = 0.5 * (pcell[L] + pcell[R])
-                if powder:
-                    j2 = j2_invariant(g00, g11, g22, 0.5 * (g01 + g10), 0.5 * (g12 + g21),
-                                      0.5 * (g02 + g20))
-                    mu, kap = frictional_viscosities(p_f, j2, divv, sin_phi, gdot_min,
-                                                     mu_cap)
-                else:
-                    mu, kap = mu_n, 0.0
+                mu, kap = material_viscosities(kind, g00, g11, g22, 0.5 * (g01 + g10),
+                                               0.5 * (g12 + g21), 0.5 * (g02 + g20), divv,
+                                               p_f, mat)
                 mu_row[k] = mu
                 kap_row[k] = kap
                 if tens is None:
@@ -137,13 +124,15 @@ def _viscous_flux(a, flat, shape, inv_dx, visc, flux, tens):
     fused kernel's face flux, written for speed. Of the nine face-gradient entries the flux
     needs only the three normal derivatives and four tangential ones (d v_a / d x_b and
     d v_b / d x_b for the two tangential axes b), each computed as scalars with the same
-    operations and summation order as :func:`~pde_powder.physics.fv_kernel._face_gradient`,
-    so the inner loop over the contiguous axis has no temporary array.
+    stencil functions as the fused kernel (:mod:`.face_stencil`), so the inner loop over the
+    contiguous axis has no temporary array. The fused kernel's loop (:mod:`.fv_reduced`)
+    cannot serve here: its 3x3 gradient array and 2D indexing of a runtime axis kept this
+    loop from being vectorised (2.5-3x longer, same arithmetic).
 
     With the flow directions ``tens`` of :func:`_face_viscosities` (not None) it is the
     linearised (Newton) flux ``kap [M(g) + N (N : g)]``, which needs all nine entries;
     ``tens=None`` compiles that branch away."""
-    st0, st1, sa, o0, o1, o2 = _face_layout(a, shape)
+    st0, st1, sa, o0, o1, o2 = face_layout(a, shape)
     if a == 0:
         b1, b2, s1, s2 = 1, 2, st1, 1
     elif a == 1:
@@ -169,14 +158,14 @@ def _viscous_flux(a, flat, shape, inv_dx, visc, flux, tens):
             for k in range(nf2):
                 L = base + k
                 R = L + sa
-                dn_a = (va[R] - va[L]) * ia
-                dn_1 = (v1[R] - v1[L]) * ia
-                dn_2 = (v2[R] - v2[L]) * ia
+                dn_a = normal_derivative(va[L], va[R], ia)
+                dn_1 = normal_derivative(v1[L], v1[R], ia)
+                dn_2 = normal_derivative(v2[L], v2[R], ia)
                 # d v_a / d x_b1, d v_b1 / d x_b1, d v_a / d x_b2, d v_b2 / d x_b2
-                ta_1 = 0.25 * i1 * (va[L + s1] - va[L - s1] + va[R + s1] - va[R - s1])
-                t1_1 = 0.25 * i1 * (v1[L + s1] - v1[L - s1] + v1[R + s1] - v1[R - s1])
-                ta_2 = 0.25 * i2 * (va[L + s2] - va[L - s2] + va[R + s2] - va[R - s2])
-                t2_2 = 0.25 * i2 * (v2[L + s2] - v2[L - s2] + v2[R + s2] - v2[R - s2])
+                ta_1 = tangential_derivative(va[L - s1], va[L + s1], va[R - s1], va[R + s1], i1)
+                t1_1 = tangential_derivative(v1[L - s1], v1[L + s1], v1[R - s1], v1[R + s1], i1)
+                ta_2 = tangential_derivative(va[L - s2], va[L + s2], va[R - s2], va[R + s2], i2)
+                t2_2 = tangential_derivative(v2[L - s2], v2[L + s2], v2[R - s2], v2[R + s2], i2)
                 # div v = grad[0, 0] + grad[1, 1] + grad[2, 2], in axis order
                 if a == 0:
                     divv = dn_a + t1_1 + t2_2
@@ -186,13 +175,15 @@ def _viscous_flux(a, flat, shape, inv_dx, visc, flux, tens):
                     divv = t1_1 + t2_2 + dn_a
                 mu = mu_row[k]
                 lam = kap_row[k] - 2.0 / 3.0 * mu
-                f_a = -mu * (dn_a + dn_a) - lam * divv
-                f_1 = -mu * (ta_1 + dn_1)
-                f_2 = -mu * (ta_2 + dn_2)
+                f_a = shear_flux(mu, dn_a, dn_a) - lam * divv
+                f_1 = shear_flux(mu, ta_1, dn_1)
+                f_2 = shear_flux(mu, ta_2, dn_2)
                 if tens is not None:
                     # d v_b1 / d x_b2 and d v_b2 / d x_b1, then N : g
-                    t1_2 = 0.25 * i2 * (v1[L + s2] - v1[L - s2] + v1[R + s2] - v1[R - s2])
-                    t2_1 = 0.25 * i1 * (v2[L + s1] - v2[L - s1] + v2[R + s1] - v2[R - s1])
+                    t1_2 = tangential_derivative(v1[L - s2], v1[L + s2], v1[R - s2], v1[R + s2],
+                                                 i2)
+                    t2_1 = tangential_derivative(v2[L - s1], v2[L + s1], v2[R - s1], v2[R + s1],
+                                                 i1)
                     n_a1 = n_a1_row[k]
                     n_a2 = n_a2_row[k]
                     n_aa = n_aa_row[k]

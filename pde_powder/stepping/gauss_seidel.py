@@ -59,7 +59,9 @@ def face_weights(faces, s, out=None):
 def diagonal_from_weights(eps, wx, wy, wz, wall_factor, periodic, out):
     """The compact operator's diagonal (3, nx, ny, nz) from :func:`face_weights`:
     ``eps + sum of the weights of a cell's faces``, where a boundary face counts
-    ``wall_factor[side, c]`` times (2: ghost = minus the interior value, 0: mirrored ghost)
+    ``wall_factor[side, c]`` times (``1 - a`` of the ghost rule ghost = a interior,
+    :func:`pde_powder.physics.wall_rules.diagonal_factors`: 2 at a no-slip wall, 0 for a
+    mirrored ghost)
     and a periodic axis counts its face 0 at both ends (nothing on a one-cell axis).
 
     Args:

@@ -19,10 +19,11 @@ blocks are added to the compact operators below (``extra``). Two preconditioners
   Krylov iteration count nearly independent of the grid while Jacobi's grows with it.
   pyamg is a well-kept AMG implementation; writing our own multigrid would not beat it.
 
-Boundary rows follow the ghost-cell rules with the walls at rest: a ghost equal to minus
-the interior value (no-slip walls, the normal component at a free surface) adds ``2 w /
-dx^2`` to the diagonal, a mirrored ghost (tangential components at a free surface) adds
-nothing, and periodic axes wrap.
+Boundary rows follow the ghost-cell rule of :mod:`pde_powder.physics.wall_rules` with the
+walls at rest: a ghost ``a * interior`` adds ``(1 - a) w / dx^2`` to the diagonal
+(:func:`~pde_powder.physics.wall_rules.diagonal_factors`: 2 for a ghost equal to minus the
+interior value, at no-slip walls and for the normal component at a free surface; 0 for a
+mirrored ghost, the tangential components at a free surface), and periodic axes wrap.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import LinearOperator
 
-from ..physics.fv_kernel import BC_FREE_SURFACE, BC_PERIODIC
+from ..physics.wall_rules import BC_PERIODIC, diagonal_factors
 from .gauss_seidel import block_sgs, diagonal_from_weights, face_weights
 
 
@@ -54,6 +55,7 @@ def compact_matrices(eps: np.ndarray, dx, faces, scale: float, bc_kind) -> list[
     shape = eps.shape
     n = eps.size
     index = np.arange(n).reshape(shape)
+    factors = wall_factors(bc_kind)
     mats = []
     for c in range(3):
         diag = eps.astype(float).ravel().copy()
@@ -84,9 +86,8 @@ def compact_matrices(eps: np.ndarray, dx, faces, scale: float, bc_kind) -> list[
                     vals += [-w_lo, -w_lo]
                 continue
             for side, cells, wb in ((2 * a, first, w_lo), (2 * a + 1, last, w_hi)):
-                mirrored = bc_kind[side] == BC_FREE_SURFACE and c != a
-                if not mirrored:
-                    np.add.at(diag, cells, 2.0 * wb)
+                if factors[side, c] != 0.0:
+                    np.add.at(diag, cells, factors[side, c] * wb)
         rows.append(np.arange(n))
         cols.append(np.arange(n))
         vals.append(diag)
@@ -135,6 +136,7 @@ class Preconditioner:
 def compact_diagonal(eps: np.ndarray, dx, faces, scale: float, bc_kind) -> np.ndarray:
     """Diagonal (3, nx, ny, nz) of :func:`compact_matrices`, without assembling them."""
     diag = np.empty((3,) + eps.shape)
+    factors = wall_factors(bc_kind)
     for c in range(3):
         acc = np.zeros(eps.shape)
         for a in range(3):
@@ -149,9 +151,7 @@ def compact_diagonal(eps: np.ndarray, dx, faces, scale: float, bc_kind) -> np.nd
                 np.moveaxis(hi, a, 0)[m - 1] = np.moveaxis(lo, a, 0)[0]
             else:
                 for side, arr, end in ((2 * a, lo, 0), (2 * a + 1, hi, m - 1)):
-                    view = np.moveaxis(arr, a, 0)
-                    mirrored = bc_kind[side] == BC_FREE_SURFACE and c != a
-                    view[end] *= 0.0 if mirrored else 2.0
+                    np.moveaxis(arr, a, 0)[end] *= factors[side, c]
             acc += lo + hi
         diag[c] = eps + acc
     return diag
@@ -159,15 +159,9 @@ def compact_diagonal(eps: np.ndarray, dx, faces, scale: float, bc_kind) -> np.nd
 
 def wall_factors(bc_kind) -> np.ndarray:
     """(6, 3): how often a boundary face's weight enters the diagonal of component c on each
-    side (module docstring): 0 for a mirrored ghost (tangential components at a free
-    surface), else 2; periodic sides are handled apart."""
-    out = np.full((6, 3), 2.0)
-    for side in range(6):
-        if bc_kind[side] == BC_FREE_SURFACE:
-            for c in range(3):
-                if c != side // 2:
-                    out[side, c] = 0.0
-    return out
+    side, ``1 - a`` of the ghost rule (module docstring); periodic sides are handled apart
+    (their rows hold 0 here)."""
+    return np.nan_to_num(diagonal_factors(bc_kind), nan=0.0)
 
 
 class JacobiPreconditioner(Preconditioner):

@@ -157,7 +157,8 @@ def test_axis_can_be_skipped_only_when_periodic():
 
 def test_variant_source_has_the_switches():
     src = render_variant(PLATES_TERMS)
-    assert "POWDER = False\n" in src and "AXES = (False, True, False)\n" in src
+    assert f"MATERIAL = {NEWTONIAN}\n" in src and "AXES = (False, True, False)\n" in src
+    assert "PERIODIC_AT_RUN_TIME = False\n" in src and "PERIODIC = (True, False, True)\n" in src
     assert "COMPONENTS = (True, True, False)\n" in src and "GRAVITY = False\n" in src
 
 
@@ -177,7 +178,7 @@ def test_second_process_loads_the_variant_from_the_cache():
         "k, p = _boundaries([P, P, W, W, P, P])\n"
         "s = np.zeros((4, 1, 12, 1)); s[0] = 1.0\n"
         "m.evolution_rate(s, 0.1, np.ones(3), np.zeros(3), _material(0), k, p)\n"
-        "fs = [m.evolution_rate, m.face_fluxes, m.fill_ghosts, m._faces_along, m._cell_pressures]\n"
+        "fs = [m.evolution_rate, m.face_fluxes, m.fill_ghosts, m._faces_along, m.cell_pressure]\n"
         "print(sum(len(f.stats.cache_misses) for f in fs), "
         "sum(sum(f.stats.cache_hits.values()) for f in fs))\n"
     )
