@@ -68,10 +68,7 @@ def pack_boundaries(bcs) -> tuple[np.ndarray, np.ndarray]:
                     f"side {SIDES[side]}: {bc!r} is not a pde_powder boundary operator; "
                     "use moving_wall, no_slip, free_surface or periodic"
                 )
-    try:
-        wall_rules.check_boundary_codes(kind, par)
-    except ValueError as err:
-        raise ValueError(f"boundary codes of the walls {SIDES}: {err}") from None
+    wall_rules.check_boundary_codes(kind, par, names=tuple(f"walls.{s}" for s in SIDES))
     return kind, par
 
 

@@ -128,7 +128,7 @@ def grad_div_apply(v, eps, k, dx, periodic, q, out, subtract=False):
     dx0, dx1, dx2 = dx[0], dx[1], dx[2]
     # row by row along z, the x and y neighbours as whole rows, so that the inner loop
     # over the contiguous axis is simple enough to vectorise (about 1.5x faster on the
-    # 1 mm grid than per-cell neighbour lookups, session 9); same arithmetic per cell
+    # 1 mm grid than per-cell neighbour lookups); same arithmetic per cell
     for i_ in numba.prange(n0):
         i = np.int64(i_)
         ilo, ihi = _neighbours(i, n0, periodic[0])

@@ -82,23 +82,25 @@ def allowed_codes() -> dict[int, str]:
     return {BC_PERIODIC: "periodic", **{k.code: k.name for k in WALL_KINDS.values()}}
 
 
-def check_boundary_codes(bc_kind, bc_par=None) -> None:
+def check_boundary_codes(bc_kind, bc_par=None, names=("x-", "x+", "y-", "y+", "z-", "z+")
+                         ) -> None:
     """Raise ValueError unless every side code is periodic or a registered kind, both sides
-    of an axis are periodic or neither, and ``bc_par`` (if given) is (6, 7)."""
+    of an axis are periodic or neither, and ``bc_par`` (if given) is (6, 7); ``names``: how
+    the messages call the six sides."""
     codes = allowed_codes()
     bc_kind = np.asarray(bc_kind)
     if bc_kind.shape != (6,):
         raise ValueError(f"bc_kind must have 6 entries (x-, x+, y-, y+, z-, z+), got shape "
                          f"{bc_kind.shape}")
-    sides = ("x-", "x+", "y-", "y+", "z-", "z+")
-    for side, code in enumerate(bc_kind):
+    for side, code in enumerate(bc_kind.tolist()):
         if int(code) != code or int(code) not in codes:
-            raise ValueError(f"bc_kind[{side}] ({sides[side]}) = {code!r} is not a boundary "
-                             f"code; allowed: {codes}")
+            raise ValueError(f"{names[side]} (bc_kind[{side}]): boundary code {code} is not "
+                             f"registered; allowed: {codes}")
     for a in range(3):
-        if (bc_kind[2 * a] == BC_PERIODIC) != (bc_kind[2 * a + 1] == BC_PERIODIC):
-            raise ValueError(f"axis {'xyz'[a]}: both sides periodic or neither, got codes "
-                             f"{int(bc_kind[2 * a])}, {int(bc_kind[2 * a + 1])}")
+        lo, hi = int(bc_kind[2 * a]), int(bc_kind[2 * a + 1])
+        if (lo == BC_PERIODIC) != (hi == BC_PERIODIC):
+            raise ValueError(f"{names[2 * a]}, {names[2 * a + 1]}: both sides periodic or "
+                             f"neither, got codes {lo}, {hi}")
     if bc_par is not None and np.shape(bc_par) != (6, BC_PAR_SIZE):
         raise ValueError(f"bc_par must have shape (6, {BC_PAR_SIZE}), got {np.shape(bc_par)}")
 

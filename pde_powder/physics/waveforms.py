@@ -19,6 +19,13 @@ either one-sided value one of the two steps sees the wrong wall for one stage,
 an O(1) error in the wall cell that stays in the solution; with the mean the
 two errors cancel to leading order (measured on ``plates``: the error after a
 switch drops from about 25e-5 v0 to the level before it).
+
+One rule, two backends: the scalar rule :func:`waveform_value` is plain Python on
+``math``, compiled by numba where a kernel inlines it (the ghost fill, py-pde's compiled
+boundary operators); :func:`waveform_value_np` is its vectorised numpy twin, written
+independently so that the tests can compare the two, and the one that code outside the
+kernels (the scene, the BC classes, plots) calls for arrays of times. Importing this
+module compiles nothing: numba compiles at the first compiled call.
 """
 
 from __future__ import annotations

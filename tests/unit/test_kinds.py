@@ -127,7 +127,7 @@ def test_unknown_boundary_code_raises_in_both_backends(bad):
     g = np.zeros(3)
     with pytest.raises(ValueError, match="boundary code"):
         K.evolution_rate(state, 0.1, DX, g, mat, bc_kind, bc_par)
-    with pytest.raises(ValueError, match=r"bc_kind\[3\].*allowed"):
+    with pytest.raises(ValueError, match=rf"y\+ \(bc_kind\[3\]\): boundary code {bad} is not"):
         K.evolution_rate_np(state, 0.1, DX, g, mat, bc_kind, bc_par)
 
 
@@ -157,7 +157,8 @@ def test_unknown_boundary_code_raises_when_the_rate_is_built():
             "y+": {"type": "no_slip"}, "z-": {"type": "no_slip"},
             "z+": {"type": "odd_test_surface"}}
     bcs = grid.get_boundary_conditions(data, rank=1)
-    with pytest.raises(ValueError, match=r"bc_kind\[5\] \(z\+\) = 9 is not a boundary code"):
+    with pytest.raises(ValueError, match=r"walls.z_hi \(bc_kind\[5\]\): boundary code 9 is "
+                                         r"not registered; allowed: \{0: 'periodic'"):
         pack_boundaries(bcs)
     data["z+"] = {"type": "free_surface"}
     kind, par = pack_boundaries(grid.get_boundary_conditions(data, rank=1))
@@ -199,3 +200,20 @@ def test_rest_state_without_regularisation_has_finite_rate_in_both_backends():
         np.testing.assert_allclose(out[3], -9.81, rtol=1e-15)
     for mu, kap in K.face_viscosities_np(state, 0.1, DX, mat, bc_kind, bc_par):
         assert np.isfinite(mu).all() and np.isfinite(kap).all() and mu.min() > 0
+
+
+def test_waveform_module_imports_without_compiling_and_twin_takes_scalars():
+    """The scene calls ``waveform_value_np`` (lazily imported): importing the module must not
+    compile, and a scalar time gives a 0-d float array."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("import pde_powder.physics.waveforms as w\n"
+            "print(len(w.waveform_value.signatures) + len(w._signal.signatures))\n"
+            "v = w.waveform_value_np(w.WAVEFORM_CODES['square'], 0.3, 1.76, 0.0)\n"
+            "print(v.ndim, v.dtype, float(v))\n")
+    root = Path(__file__).resolve().parents[2]
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=root)
+    assert res.stdout.split() == ["0", "0", "float64", "1.0"]
