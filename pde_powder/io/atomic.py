@@ -160,7 +160,14 @@ def update(path: str | Path, keep_spare: bool = True):
     path = Path(path)
     side = side_files(path)
     tidy(path)
-    f = _open_next(path, side)
+    with _committed(path, side, _open_next(path, side), keep_spare) as f:
+        yield f
+
+
+@contextlib.contextmanager
+def _committed(path: Path, side: dict[str, Path], f: h5py.File, keep_spare: bool):
+    """Yield ``f`` (open on ``<path>.next``); commit it over ``path`` when the block ends
+    without an exception, delete it with one."""
     try:
         yield f
     except BaseException:
@@ -196,12 +203,5 @@ def create(path: str | Path):
     path = Path(path)
     side = side_files(path)
     remove_side_files(path)
-    f = h5py.File(side["next"], "w")
-    try:
+    with _committed(path, side, h5py.File(side["next"], "w"), keep_spare=False) as f:
         yield f
-    except BaseException:
-        f.close()
-        side["next"].unlink(missing_ok=True)
-        raise
-    f.close()
-    _commit(path, side, keep_spare=False)
