@@ -4,8 +4,8 @@
 
 Full: the scene's default run (uncapped powder, adaptive ``semi-implicit`` stepper with the
 implicit pressure, tolerance 1e-3, two periods 2T = 3.52 s) on 14 x 112 x 26 cells (2 mm,
-the issue's grid), once, with the numba threads the machine has; measured on the 2-core
-machine it takes about ten minutes (see ``docs/benchmarks.md``), so it is not part of CI.
+the scene's default grid), once, with the numba threads the machine has; on the 2-core
+machine it takes about 8 minutes (``docs/benchmarks.md``, "Fine grid"), so it is not part of CI.
 Tiny (the CI test): 3 x 16 x 5 cells for T/16. ``FINE_GRID_CELLS`` / ``FINE_GRID_T_END``
 in the environment override the grid (e.g. ``[28,224,51]``, the paper's 1 mm) and the end
 time (s); ``FINE_GRID_NAME`` names the result files (default ``fine_grid``).

@@ -81,7 +81,7 @@ BASELINE_MODULES = {"viscous_ops": "pde_powder/physics/viscous_ops.py",
 def load_baseline(rev: str) -> dict:
     """The kernel modules as they were at git revision ``rev`` (module name -> module).
     Their relative imports are made absolute (the helpers they import from the package
-    are today's) and their numba cache is off."""
+    are the working tree's) and their numba cache is off."""
     folder = Path(tempfile.mkdtemp(prefix="kernels_baseline_"))
     mods = {}
     for name, path in BASELINE_MODULES.items():
@@ -134,7 +134,7 @@ def make_case(cells) -> dict:
 
 
 def kernel_calls(c: dict, mods: dict) -> dict:
-    """name -> (call, output array) for the kernels of ``mods`` (today's or a baseline's
+    """name -> (call, output array) for the kernels of ``mods`` (the working tree's or a baseline's
     viscous_ops, pressure_ops, gauss_seidel and krylov)."""
     Vm, Pm, Gm, Km = (mods[k] for k in ("viscous_ops", "pressure_ops", "gauss_seidel", "krylov"))
     shape, y = c["shape"], c["y"]
@@ -195,8 +195,8 @@ def twin_calls(c: dict) -> dict:
 
 
 def anderson_calls(c: dict) -> dict:
-    """Anderson's update at depth 4 on a full history (today's normal equations), and the
-    tall least squares it replaced (np.linalg.lstsq on the n x k difference matrix)."""
+    """Anderson's update at depth 4 on a full history (the normal equations it uses), and the
+    tall least squares beside it (np.linalg.lstsq on the n x k difference matrix)."""
     from pde_powder.stepping.semi_implicit import _anderson_update
 
     rng = np.random.default_rng(5)
@@ -289,8 +289,8 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, cells=None, baselin
     baseline = baseline or os.environ.get("KERNELS_BASELINE") or None
     repeats, batch_s = (REPEATS_TINY, BATCH_S_TINY) if tiny else (REPEATS, BATCH_S)
     case = make_case(cells)
-    today = {"viscous_ops": V, "pressure_ops": P, "gauss_seidel": G, "krylov": K}
-    calls = kernel_calls(case, today)
+    current = {"viscous_ops": V, "pressure_ops": P, "gauss_seidel": G, "krylov": K}
+    calls = kernel_calls(case, current)
     fns = {name: fn for name, (fn, _) in calls.items()}
     fns.update(twin_calls(case))
     fns.update(anderson_calls(case))

@@ -24,8 +24,8 @@ How long it takes
     in the four pieces, against 12.4 s for the unbroken run (measured on the
     development machine, one thread, after the numba kernels are cached).
     Each piece restarts the adaptive step small, which costs a few extra
-    steps. The 2 mm grid: about the unbroken run's 6.6 minutes (not timed in
-    pieces).
+    steps. The 2 mm grid: about the unbroken run's 7.6 minutes on the 2-core
+    machine (``docs/benchmarks.md``, "Fine grid"; not timed in pieces).
 """
 
 from __future__ import annotations

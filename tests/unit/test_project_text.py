@@ -31,7 +31,7 @@ HISTORY_PATTERNS = {
     # tries as narrative ("attempt 2", "attempts 1-3")
     "attempt N": r"\battempts? #?[0-9]",
     # pieces of a run as narrative ("piece 4 (...)"); "a run in pieces" is a feature
-    "piece N": r"\bpieces? #?[0-9]",
+    "piece N": r"(?<!-)\bpieces? #?[0-9]",
     # the tracker's numbers ("issue 6", "issue #12")
     "issue N": r"\bissues? #?[0-9]+",
     "stop N": r"\bstop #?[0-9]+\b",
@@ -108,7 +108,7 @@ def test_patterns_catch_history_and_spare_pytest_terms():
     assert hits == {"session", "attempt N", "issue N", "today", "commit hash",
                     "piece N", "no longer"}
     for fine in ('@pytest.fixture(scope="session")', "Test-session settings.",
-                 "a long run in pieces", "the twin is used to check the kernel",
+                 "a long run in pieces", "--piece 1.76", "the twin is used to check the kernel",
                  "the day of the week", "0xdeadbeef1"):
         assert not any(p.search(ALLOWED.sub("", fine)) for p in COMPILED.values()), fine
 
