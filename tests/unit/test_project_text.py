@@ -49,7 +49,9 @@ HISTORY_PATTERNS = {
 # pytest's own vocabulary uses "session" for the test run; those are not history.
 ALLOWED = re.compile(
     r"test[- ]sessions?|scope\s*=\s*['\"]session['\"]|session[- ]scoped?|pytest_session"
-    r"|session(?:start|finish)|\bsession fixture",
+    r"|session(?:start|finish)|\bsession fixture"
+    # another project's tracker ("numba issues 4807 and 10128") is a reference, not history
+    r"|\b(?:numba|py-pde|numpy|scipy|h5py|pytest|github) issues? #?[0-9]+",
     re.IGNORECASE,
 )
 
@@ -109,7 +111,8 @@ def test_patterns_catch_history_and_spare_pytest_terms():
                     "piece N", "no longer"}
     for fine in ('@pytest.fixture(scope="session")', "Test-session settings.",
                  "a long run in pieces", "--piece 1.76", "the twin is used to check the kernel",
-                 "the day of the week", "0xdeadbeef1"):
+                 "the day of the week", "0xdeadbeef1",
+                 "numba issues 4807 and 10128"):
         assert not any(p.search(ALLOWED.sub("", fine)) for p in COMPILED.values()), fine
 
 
