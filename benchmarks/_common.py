@@ -19,7 +19,7 @@ def finish(name: str, results: dict, out_dir, plot, table=None, *, t0: float | N
     if t0 is not None:
         results["total_s"] = time.perf_counter() - t0
     if load0 is not None:
-        # the machine is shared: say how loaded it was
+        # the machine may be shared: record its load at the start and the end
         results["load_avg_start"], results["load_avg_end"] = load0, list(os.getloadavg())
     if table is not None:
         table(results)

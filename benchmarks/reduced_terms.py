@@ -16,7 +16,7 @@ same run. ``fresh_per_call_s``: the same variant timed the same way in a fresh
 interpreter that calls nothing else (median of 5 repeats). It differs from ``per_call_s``
 for the small 1D rates (plates: 22-25 us fresh against 9 us, reproducibly; one unrelated
 ``np.zeros`` in the fresh interpreter brings it to 9 us, no page faults are involved and
-the full kernel shows no such change: a heap-placement effect whose cause was not found),
+the full kernel shows no such change: a heap-placement effect whose cause is not known),
 so both are reported. A time step of an explicit
 stepper costs its stage count (RK4: 4) rate evaluations plus py-pde's loop overhead.
 

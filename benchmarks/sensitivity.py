@@ -1,8 +1,8 @@
 """Sensitivity of the paper box's observables to ``gdot_min``, the viscosity cap and the grid.
 
 The scene is ``paper-box`` (its defaults: uncapped powder, hydrostatic start, adaptive
-``semi-implicit`` stepper) on 5 x 40 x 9 cells (``GRID_DEFAULT``; the scene's own default is
-now the 2 mm grid, too slow for seven runs here). One parameter is varied at a time around
+``semi-implicit`` stepper) on 5 x 40 x 9 cells (``GRID_DEFAULT``; the scene's own default,
+the 2 mm grid, is too slow for seven runs on two cores). One parameter is varied at a time around
 that default (``VARIATIONS``):
 
 * ``material.gdot_min``: default / 10, default (``DEFAULT_GDOT_MIN`` = 1e-3 v0 / H =

@@ -32,8 +32,8 @@ How to run
     python examples/glycerin_verification.py --full    # adds plates 448, box [12, 48, 20]
 
 How long it takes
-    Default mode: 25 s measured on the development machine (2 cores, one of
-    them busy), with the numba kernels already cached: plates about 12 s and
+    Default mode: 25 s on the 2-core VM of the benchmarks (one core busy
+    with another job), with the numba kernels already cached: plates about 12 s and
     box about 11 s of solver time, plus start-up.
     ``--full``: an estimated 1.5-2 minutes. This is an estimate from measured
     times per step: plates 448 about 0.7 ms x 5.3e4 steps, box [12, 48, 20]

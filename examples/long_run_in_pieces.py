@@ -21,8 +21,8 @@ How to run
 
 How long it takes
     ``--cells 5 40 9`` (two periods in pieces of T/2): 10.3 s of solver time
-    in the four pieces, against 12.4 s for the unbroken run (measured on the
-    development machine, one thread, after the numba kernels are cached).
+    in the four pieces, against 12.4 s for the unbroken run (on the 2-core VM
+    of the benchmarks, one thread, the numba kernels cached).
     Each piece restarts the adaptive step small, which costs a few extra
     steps. The 2 mm grid: about the unbroken run's 7.6 minutes on the 2-core
     machine (``docs/benchmarks.md``, "Fine grid"; not timed in pieces).

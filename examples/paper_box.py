@@ -22,12 +22,12 @@ How to run
     folder.
 
 How long it takes
-    Measured on the development machine (2 cores, 2 numba threads, nothing else
-    running): the two periods on 14 x 112 x 26 cells took 397 s of solver time
-    (6.6 min; 898 steps, 5562 Picard and 77 364 GMRES iterations), the figures
-    3 s more. ``--quick`` is not timed: it holds the start-up transient, whose
+    On the 2-core x86_64 VM of the benchmarks (2 numba threads, nothing else
+    running) the two periods on 14 x 112 x 26 cells take 455 s of solver time
+    (7.6 min; 898 steps, 5559 Picard and 77 346 GMRES iterations; the
+    ``fine_grid`` record, docs/benchmarks.md "Fine grid"), the figures 3 s more. ``--quick`` is not timed: it holds the start-up transient, whose
     short steps make it dearer than its eighth of the run. If the numba kernels
-    are not cached yet, the first run needs another 20-40 s to compile them.
+    are not cached yet, the first run needs another 30-90 s to compile them.
 """
 
 from __future__ import annotations
