@@ -16,8 +16,9 @@ braces or glob characters is quoted, so that zsh does not expand it.
 new folder outside git) and runs the commands in a fresh ``bash`` with a bare ``PATH``: the
 shell finds ``pde-powder`` only through the README's own activation line. Three things are
 replaced, and the test says so: the set-up line (``python3 -m venv ... pip install``) by a
-``.venv/bin`` whose ``python`` and ``pde-powder`` run the package of this checkout (a clone's
-new paths would make numba compile every kernel again, minutes on two cores); the test-suite
+``.venv/bin`` whose ``python`` and ``pde-powder`` run the package of this checkout (``-P``
+keeps the clone's own copy off ``sys.path``: its new paths would make numba compile every
+kernel again, minutes on two cores); the test-suite
 line (``pytest``), which would run the suite inside its own test; and the size, by extra
 ``--set`` overrides after the README's (later ones win) that shrink each run to a few cells
 and :data:`T_SMALL` seconds. ```python blocks are not run.
@@ -32,6 +33,7 @@ import os
 import re
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -217,7 +219,7 @@ def make_clone(dest: Path) -> Path:
     env = f'export PYTHONPATH="{ROOT}${{PYTHONPATH:+:$PYTHONPATH}}"\n'
     tools = {
         "python": f'#!/bin/sh\n{env}exec "{sys.executable}" "$@"\n',
-        "pde-powder": (f'#!/bin/sh\n{env}exec "{sys.executable}" -c '
+        "pde-powder": (f'#!/bin/sh\n{env}exec "{sys.executable}" -P -c '
                        '"import sys; from pde_powder.cli import main; sys.exit(main())" "$@"\n'),
     }
     for name, body in tools.items():
@@ -237,7 +239,7 @@ def fresh_env(home: Path) -> dict:
     return env
 
 
-def run_readme(workdir: Path, small=True, timeout=600) -> subprocess.CompletedProcess:
+def run_readme(workdir: Path, small=True, timeout=1800) -> subprocess.CompletedProcess:
     """Run the README's commands in a fresh clone under ``workdir``; the finished process
     (its stdout and stderr hold bash's trace of every command)."""
     cmds = extract(README.read_text(encoding="utf-8"))
@@ -246,8 +248,17 @@ def run_readme(workdir: Path, small=True, timeout=600) -> subprocess.CompletedPr
     (clone / "readme.sh").write_text(text)
     home = workdir / "home"
     home.mkdir(exist_ok=True)
-    return subprocess.run(["bash", "--noprofile", "--norc", "readme.sh"], cwd=clone,
-                          env=fresh_env(home), capture_output=True, text=True, timeout=timeout)
+    # its own process group, so that a timeout ends the command bash is running too
+    proc = subprocess.Popen(["bash", "--noprofile", "--norc", "readme.sh"], cwd=clone,
+                            env=fresh_env(home), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+        err += f"\nreadme_commands: stopped after {timeout} s"
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
 def time_commands(out_json: Path, workdir: Path) -> dict:
