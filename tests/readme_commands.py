@@ -261,6 +261,14 @@ def run_readme(workdir: Path, small=True, timeout=1800) -> subprocess.CompletedP
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
+def _children_cpu() -> float:
+    """User + system CPU seconds of the finished child processes so far."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def time_commands(out_json: Path, workdir: Path) -> dict:
     """Full-size wall time of each README command that takes minutes or less (the main job
     and the 1 mm lines have their own benchmark records); written to ``out_json``."""
@@ -279,21 +287,26 @@ def time_commands(out_json: Path, workdir: Path) -> dict:
                      and "--set" not in w))
         if heavy:
             continue
-        t0 = time.perf_counter()
+        load, cpu0, t0 = os.getloadavg()[0], _children_cpu(), time.perf_counter()
         proc = subprocess.run(["bash", "-c", cmd.text.split(" #")[0]], cwd=clone, env=env,
                               capture_output=True, text=True)
         rows.append({"line": cmd.line, "command": cmd.text.split(" #")[0].strip(),
-                     "wall_s": round(time.perf_counter() - t0, 2), "rc": proc.returncode})
-        print(f"{rows[-1]['wall_s']:8.2f} s  rc {proc.returncode}  {rows[-1]['command']}",
-              flush=True)
+                     "wall_s": round(time.perf_counter() - t0, 2),
+                     "cpu_s": round(_children_cpu() - cpu0, 2),
+                     "load_avg_1min": [round(load, 2), round(os.getloadavg()[0], 2)],
+                     "rc": proc.returncode})
+        print(f"{rows[-1]['wall_s']:8.2f} s wall {rows[-1]['cpu_s']:8.2f} s CPU  "
+              f"rc {proc.returncode}  {rows[-1]['command']}", flush=True)
     sys.path.insert(0, str(ROOT))
     from benchmarks.stepper_comparison import machine_info
 
     result = {"benchmark": "readme_commands", "machine": machine_info(),
               "numba_threads": env["NUMBA_NUM_THREADS"],
               "load_avg": list(os.getloadavg()),
-              "what": "wall time of each README command run as written in a clone, numba "
-                      "kernels already cached, one after the other",
+              "what": "wall and CPU time of each README command run as written in a clone, "
+                      "numba kernels already cached, one after the other; the 1-min load "
+                      "average before and after each (a load above the 2 cores makes the wall "
+                      "time an upper bound)",
               "commands": rows}
     out_json.write_text(json.dumps(result, indent=1) + "\n")
     return result
