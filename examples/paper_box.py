@@ -19,7 +19,7 @@ How to run
     python examples/paper_box.py --quick    # smoke run, t_end = T/8 = 0.22 s
 
     Both write ``paper-box.h5`` and ``paper-box-figures/`` into the current
-    folder.
+    folder; an existing ``paper-box.h5`` is refused unless ``--overwrite`` is given.
 
 How long it takes
     On the 2-core x86_64 VM of the benchmarks (2 numba threads, nothing else
@@ -48,16 +48,18 @@ SCENE = "paper-box"
 T = 1.76  #: wall period (s)
 
 
-def setup(overrides: dict[str, object] | None = None, output=None) -> Simulation:
+def setup(overrides: dict[str, object] | None = None, output=None,
+          overwrite: bool = False) -> Simulation:
     """The ``paper-box`` simulation.
 
     Args:
         overrides: dotted scene keys -> Python values, e.g.
             ``{"grid.cells": [3, 8, 4], "run.t_end": 2e-4}``
         output: HDF5 path for the stored states, or None (store nothing)
+        overwrite: replace an existing ``output`` (else it is refused)
     """
     scene = load_scene(SCENE, as_overrides(overrides))
-    return Simulation(scene, output, progress=False)
+    return Simulation(scene, output, progress=False, overwrite=overwrite)
 
 
 def centre_index(sim: Simulation) -> tuple[int, int, int]:
@@ -69,11 +71,12 @@ def centre_index(sim: Simulation) -> tuple[int, int, int]:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="run only T/8 (a smoke run)")
+    parser.add_argument("--overwrite", action="store_true", help="replace paper-box.h5")
     args = parser.parse_args(argv)
 
     output = Path(f"{SCENE}.h5")
     overrides = {"run.t_end": T / 8} if args.quick else {}
-    sim = setup(overrides, output=output)
+    sim = setup(overrides, output=output, overwrite=args.overwrite)
     run = sim.scene.run
     steps = ("adaptive steps" if run.adaptive
              else f"{math.ceil(run.t_end / sim.dt - 1e-9)} steps")

@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 # Where to look, relative to the repository root (a folder means every .py, .md and .json
 # file under it). The whole project text is README.md, docs, pde_powder, tests, benchmarks
 # (its results JSON included) and examples.
-FOLDERS = ("README.md", "docs", "benchmarks", "examples")
+FOLDERS = ("README.md", "docs", "benchmarks", "examples", "pde_powder", "tests")
 
 SUFFIXES = (".py", ".md", ".json", ".toml")
 
