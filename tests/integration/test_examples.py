@@ -99,18 +99,54 @@ def test_wall_speed_variation_tiny(v0):
     assert abs(row["mass_drift"]) < 1e-12
 
 
-def test_glycerin_box_tiny():
+def test_glycerin_box_tiny(monkeypatch):
+    """One run serves the state checks and the plane helper: the plane z = 2.92 cm is the
+    linear interpolation between the two cell centres around it."""
     module = load_example("glycerin_verification")
     sim = module.setup({"grid.cells": TINY, "run.t_end": 0.011, "run.save_every": 0.011})
     assert sim.scene.name == "glycerin-box" and sim.grid.shape == tuple(TINY)
-    storage = pde.MemoryStorage()
-    result = sim.run(extra_trackers=[storage.tracker(0.011)])
+    kept, run_stored = {}, module.run_stored
+
+    def keep(s):
+        kept["out"] = run_stored(s)
+        return kept["out"]
+
+    monkeypatch.setattr(module, "run_stored", keep)
+    run = module.vx_planes(sim)
+    storage, result = kept["out"]
     check_state(sim, result, storage)
-    # the plane helper: z = 2.92 cm lies between the 3rd and 4th cell centres
-    run = module.vx_planes(module.setup({"grid.cells": TINY, "run.t_end": 0.011,
-                                         "run.save_every": 0.011}))
+    assert run["mass_drift"] == result.trackers["mass_drift"].values[-1]
+    z = sim.grid.axes_coords[2]
+    k = int(np.searchsorted(z, module.Z_PLANE)) - 1
+    assert z[k] < module.Z_PLANE < z[k + 1]
+    w = (module.Z_PLANE - z[k]) / (z[k + 1] - z[k])
+    for plane, field in zip(run["planes"], storage):
+        vx = field.data[1]
+        np.testing.assert_allclose(plane, (1 - w) * vx[:, :, k] + w * vx[:, :, k + 1],
+                                   rtol=1e-12, atol=1e-15)
     assert run["planes"][-1].shape == (3, 8)
-    assert module.fraction_within(run, run, -1) == 1.0
+    assert np.max(np.abs(run["planes"][-1])) > 0  # the wall has set the fluid moving
+
+
+def test_fraction_within_counts_the_values_inside_the_tolerance():
+    """A linear v_x(x, y) is reproduced exactly by the interpolation to the coarse points,
+    so offsets of 0.5 and 2 tolerances on known points give a known fraction."""
+    module = load_example("glycerin_verification")
+    tol = module.TOLERANCE
+
+    def plane(x, y):
+        xx, yy = np.meshgrid(x, y, indexing="ij")
+        return 0.3 * xx - 0.7 * yy + 0.01
+
+    fx, fy = np.linspace(0, 0.03, 13), np.linspace(0, 0.2, 41)
+    cx, cy = np.linspace(0.002, 0.028, 3), np.linspace(0.01, 0.19, 8)
+    offset = np.full((3, 8), 0.5 * tol)
+    offset[0, :5] = -2.0 * tol
+    offset[2, 7] = 2.0 * tol
+    fine = {"x": fx, "y": fy, "planes": [plane(fx, fy)]}
+    coarse = {"x": cx, "y": cy, "planes": [plane(cx, cy) + offset]}
+    assert module.fraction_within(coarse, fine, 0) == pytest.approx(18 / 24)
+    assert module.fraction_within(coarse, fine, -1, tol=3 * tol) == 1.0
 
 
 def test_plates_tiny():
