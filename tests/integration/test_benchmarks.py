@@ -37,7 +37,7 @@ def test_stepper_comparison_tiny(tmp_path):
             assert r["dt_auto"] > 0 and r["wall_s"] > 0 and r["error"] >= 0
             assert r["dt_max_stable"] >= r["dt_auto"], (case, name)
         assert "wall_s semi-implicit/runge-kutta" in res["ratios"]
-    # the returned dict is what was written
+    # the returned dict is the one written to the file
     assert results["cases"]["paper-box"]["steppers"]["euler"]["dt_auto"] == pytest.approx(
         data["cases"]["paper-box"]["steppers"]["euler"]["dt_auto"])
 

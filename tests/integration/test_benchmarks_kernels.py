@@ -1,6 +1,6 @@
 """The kernels benchmark in tiny mode: files, every kernel timed, the numba Krylov sweeps
 agreeing with their numpy twins; and its baseline loader, which imports the kernels of a
-git revision beside today's (no timing assertions)."""
+git revision beside the working tree's (no timing assertions)."""
 
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ def _git_ok() -> bool:
 
 @pytest.mark.skipif(not _git_ok(), reason="needs a git checkout")
 def test_baseline_kernels_load_and_agree_with_today():
-    """The modules at HEAD import under other names and compute what today's do."""
+    """The modules at HEAD import under other names and compute what the working tree's do."""
     from benchmarks import kernels
     from pde_powder.stepping import krylov
 

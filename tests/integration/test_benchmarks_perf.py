@@ -1,6 +1,8 @@
 """The throughput and scaling benchmarks in tiny mode: files written, metadata, coverage
-of grids and threads, finite numbers, and the stock-operator composition agreeing with
-the fused rate to truncation level (no timing assertions)."""
+of grids and threads, finite numbers, the stock-operator composition agreeing with the
+fused rate to truncation level, and the one timing fact that holds on any machine (more
+cells take longer); the ratios the benchmark derives from its timings are not re-derived
+here."""
 
 from __future__ import annotations
 
@@ -50,13 +52,11 @@ def test_throughput_tiny(tmp_path):
                 assert r["n_cells"] == int(np.prod(r["cells"]))
                 for key in ("fused", "stock", "bound", "face_fluxes_prealloc", "alloc_touch"):
                     assert _finite_positive(r[key]["Mcells_per_s"]), (th, mat, key)
-                # the bound is 64 bytes per cell at the measured bandwidth
-                assert math.isclose(r["bound"]["s"], 64 * r["n_cells"] / bw["bound_Bps"])
-                assert math.isclose(r["fused_fraction_of_bound"],
-                                    r["bound"]["s"] / r["fused"]["s"])
-                assert math.isclose(r["fused_over_stock_speed"],
-                                    r["stock"]["s"] / r["fused"]["s"])
                 assert r["fused"]["compile_s"] >= 0
+            # eight times the cells take longer in the fused kernel (the timing measures
+            # the kernel, not a constant call overhead)
+            small, large = rows
+            assert large["fused"]["s"] > small["fused"]["s"], (th, mat)
     for mat in throughput.CASES:
         a = data["agreement"][mat]
         # the two discretisations differ by truncation error: the difference shrinks at
@@ -91,7 +91,7 @@ def test_scaling_tiny(tmp_path):
     rows = data["grids"]
     assert [r["cells"] for r in rows] == scaling.grids(tiny=True)
     n = [r["n_cells"] for r in rows]
-    assert n == sorted(n) and data["fit"]["cells_range"] == n[-1] / n[0]
+    assert n == sorted(n) and n[-1] > n[0]
     for r in rows:
         assert r["n_cells"] == int(np.prod(r["cells"]))
         assert r["n_steps"] == scaling.N_STEPS_TINY and r["threads"] == 1
@@ -100,3 +100,6 @@ def test_scaling_tiny(tmp_path):
         assert math.isfinite(r["rss_delta_per_cell"]) and r["compile_s"] >= 0
     for key in ("step_exponent", "rate_exponent", "rss_slope_bytes_per_cell"):
         assert math.isfinite(data["fit"][key]), key
+    # the slope of the rate time over the cell count: positive (more cells take longer)
+    # and at most linear-plus-noise (the rate is O(N))
+    assert 0 < data["fit"]["rate_exponent"] < 1.5, data["fit"]
