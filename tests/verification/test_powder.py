@@ -15,8 +15,8 @@ from pde_powder.physics.rheology import pressure_np
 from pde_powder.scene import load_scene
 from pde_powder.simulation import Simulation
 
-# these checks of the explicit path keep the capped material and RK4 the paper box had
-# before its default became the uncapped semi-implicit run
+# these checks of the explicit path take the capped material and RK4 (the paper box's
+# defaults, uncapped and semi-implicit, are checked in test_semi_implicit.py)
 EXPLICIT = ['material={kind="powder",mu_cap=100.0}', 'run.stepper="runge-kutta"',
             "run.adaptive=false"]
 COLUMN = [*EXPLICIT, "box.size=[0.01,0.01,0.0508]", "walls.x_lo={kind=\"periodic\"}",
