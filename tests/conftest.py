@@ -1,4 +1,4 @@
-"""Test-session settings.
+"""Test settings.
 
 Under pytest-xdist (``-n auto``, the README's test command) each worker process:
 
@@ -6,10 +6,13 @@ Under pytest-xdist (``-n auto``, the README's test command) each worker process:
   share the machine's cores, and OpenMP threads of several processes on the same cores wait
   on each other;
 - keeps its own numba cache folder (``<cache>/xdist-<worker>``). Two processes that compile
-  and cache the same kernels at the same moment can crash numba when one of them loads what
-  the other is writing (numba issues 4807 and 10128; it crashed a CI worker in
-  tests/unit/test_preconditioners.py on a cold cache). A user-set ``NUMBA_CACHE_DIR`` is
-  left alone.
+  and cache the same kernel at the same moment can crash numba when one of them loads what
+  the other is writing (numba issues 4807 and 10128; a cold cache shared by the workers
+  exposes it). A user-set ``NUMBA_CACHE_DIR`` is left alone.
+
+Compiling once in the controller before the workers start would not make the suite faster
+on a machine with as many cores as workers: the workers compile their kernels in parallel,
+in the time one process needs for all of them (see the note at the end of this file).
 
 The thread count has to be set before numba is imported, and the cache folder before any
 kernel module is; this file is loaded before both.
@@ -27,3 +30,10 @@ if WORKER:
         # in the environment too, so the subprocesses of a test use the worker's folder
         os.environ["PDE_POWDER_CACHE"] = os.path.join(physics.cache_base(), f"xdist-{WORKER}")
         physics.configure_numba_cache()
+
+# Why no warm-up in the controller: with w workers on w free cores, worker i runs its tests
+# (time T_i) and compiles its kernels S_i (time C(S_i)) while the others do the same, so
+# the suite takes about max_i (T_i + C(S_i)) <= max_i T_i + C(S_1 u ... u S_w), and the
+# right-hand side is what a serial warm-up costs (one core compiling, w - 1 idle). It saves
+# CPU time (each kernel compiled once), which helps only on a machine that has fewer free
+# cores than workers.

@@ -8,12 +8,24 @@ import json
 import math
 
 import numpy as np
+import pytest
 
 
-def test_fine_grid_tiny(tmp_path):
+@pytest.fixture(scope="module")
+def first_piece(tmp_path_factory):
+    """One tiny run that stores its states: the benchmark's output and the first piece of
+    the run in pieces."""
     from benchmarks import fine_grid
 
-    out = fine_grid.run(tiny=True, out_dir=tmp_path)
+    out_dir = tmp_path_factory.mktemp("fine_grid")
+    store = out_dir / "run.h5"
+    return out_dir, store, fine_grid.run(tiny=True, out_dir=out_dir, store=store)
+
+
+def test_fine_grid_tiny(first_piece):
+    from benchmarks import fine_grid
+
+    tmp_path, _, out = first_piece
     data = json.loads((tmp_path / "fine_grid.json").read_text())
     assert (tmp_path / "fine_grid.png").read_bytes()[:4] == b"\x89PNG"
     assert data["grid"] == fine_grid.TINY["grid"]
@@ -30,13 +42,12 @@ def test_fine_grid_tiny(tmp_path):
     assert out["history"] and len(out["history"]) >= data["steps"]
 
 
-def test_fine_grid_in_pieces_reports_every_segment(tmp_path):
+def test_fine_grid_in_pieces_reports_every_segment(first_piece):
     from benchmarks import fine_grid
     from pde_powder.scene.builtins import T
 
-    store = tmp_path / "run.h5"
-    first = fine_grid.run(tiny=True, out_dir=tmp_path, store=store)
-    second = fine_grid.run(tiny=True, out_dir=tmp_path, store=store, resume=True,
+    tmp_path, store, first = first_piece
+    second = fine_grid.run(tiny=True, out_dir=tmp_path / "second", store=store, resume=True,
                            t_end=T / 8)
     assert first["t_final_s"] == second["t_start_s"] == T / 16
     assert second["successful"] and second["t_final_s"] == T / 8
