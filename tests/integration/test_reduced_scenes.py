@@ -2,6 +2,8 @@
 against full ones, the scene keys that switch terms off, output only when asked, and
 ``pde-powder run --explain``."""
 
+import functools
+
 import h5py
 import numpy as np
 import pytest
@@ -37,6 +39,12 @@ def test_builtin_scenes_get_the_terms_they_need():
 
 
 def _final(overrides):
+    """Final state of the short plates run with ``overrides`` (each run once per module)."""
+    return _final_cached(tuple(overrides)).copy()
+
+
+@functools.lru_cache(maxsize=None)
+def _final_cached(overrides):
     scene = load_scene("plates", PLATES_SHORT + list(overrides))
     return Simulation(scene, progress=False).run().state.data
 
