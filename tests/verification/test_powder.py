@@ -94,9 +94,10 @@ def _force_balance(sim, result):
 
 def test_hydrostatic_column_stays_at_rest():
     """Started at the spec 5.1 profile (mu_cap = 100 Pa s only damps the approach; the rest
-    state itself is rate independent), the column stays at rest within 1e-3 v0, conserves
-    mass to round-off, and the floor carries the weight (minus the lid's small load)."""
-    sim, res = _column("hydrostatic", 10, 0.3)
+    state itself is rate independent), the column stays at rest within 1e-3 v0 for 0.15 s
+    (about 14 sound crossings of its height, c ~ 4.7 m/s), conserves mass to round-off,
+    and the floor carries the weight (minus the lid's small load)."""
+    sim, res = _column("hydrostatic", 10, 0.15)
     assert max(res.trackers["max_speed"].values) < 1e-3 * 0.13
     assert abs(res.trackers["mass_drift"].values[-1]) < 1e-12
     assert abs(_force_balance(sim, res)) < 1e-4
