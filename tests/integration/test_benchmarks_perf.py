@@ -85,7 +85,9 @@ def test_stock_rate_is_an_independent_composition():
         assert np.max(np.abs(rate(data, 0.1)[sl])) < 1e-10
 
 
-def test_scaling_tiny(tmp_path):
+def test_scaling_tiny(tmp_path, monkeypatch):
+    # two grids (a factor 8 in cells) give the slopes; each grid is a fresh interpreter
+    monkeypatch.setattr(scaling, "FACTORS_TINY", (1.0, 2.0))
     scaling.run(tiny=True, out_dir=tmp_path)
     data = _check_files(tmp_path, "scaling")
     rows = data["grids"]
