@@ -60,7 +60,9 @@ def test_wellposedness_tiny(tmp_path):
             assert _finite(r["sigma"]) and _finite(r["sigma_predicted_rk4"])
 
 
-def test_work_precision_tiny(tmp_path):
+def test_work_precision_tiny(tmp_path, monkeypatch):
+    # one timed run per point: no timing is asserted, the repeats only steady the medians
+    monkeypatch.setattr(work_precision, "REPEATS", 1)
     work_precision.run(tiny=True, out_dir=tmp_path)
     assert (tmp_path / "work_precision.png").read_bytes()[:8] == PNG
     data = _load(tmp_path, "work_precision")
