@@ -37,7 +37,7 @@ def _git_ok() -> bool:
 
 
 @pytest.mark.skipif(not _git_ok(), reason="needs a git checkout")
-def test_baseline_kernels_load_and_agree_with_today():
+def test_baseline_kernels_load_and_agree_with_the_working_tree():
     """The modules at HEAD import under other names and compute what the working tree's do."""
     from benchmarks import kernels
     from pde_powder.stepping import krylov
