@@ -64,7 +64,7 @@ DT_FACTORS_TINY = (1.0,)
 REPEATS = 3
 SLOW_S = 5.0
 T_END = {"plates": 3 * T / 8, "glycerin-box": T / 8, "powder-2d": 0.0275}
-T_END_TINY = {"plates": T / 16, "glycerin-box": T / 64, "powder-2d": 0.00275}
+T_END_TINY = {"plates": T / 16, "glycerin-box": T / 64, "powder-2d": 2.75e-4}
 
 
 def _fmt(cells) -> str:
