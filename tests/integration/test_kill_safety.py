@@ -330,16 +330,22 @@ def test_killed_run_resumes(tmp_path):
     st.close(), ref.close()
 
 
-def test_a_reader_keeps_the_version_it_opened(tmp_path):
-    # h5py readers lock the file they open; a change finds the spare locked and starts
-    # from a fresh copy instead, so the reader's version stays as it was
-    path = tmp_path / "o.h5"
+def _small_states():
+    """k -> the k-th expected state (_expected) as a FieldCollection on the SMALL grid."""
     grid = pde.CartesianGrid([(0, 1)] * 3, SMALL)
 
     def state(k):
         d = _expected(k, SMALL)
         return pde.FieldCollection([pde.ScalarField(grid, d[0]), pde.VectorField(grid, d[1:])])
 
+    return state
+
+
+def test_a_reader_keeps_the_version_it_opened(tmp_path):
+    # h5py readers lock the file they open; a change finds the spare locked and starts
+    # from a fresh copy instead, so the reader's version stays as it was
+    path = tmp_path / "o.h5"
+    state = _small_states()
     st = open_output(path, "")
     st.start_writing(state(0))
     st.append(state(0), 0.0)
@@ -363,12 +369,7 @@ def test_a_spare_that_is_not_an_earlier_version_is_replaced(tmp_path, spare):
     # the spare is only trusted as an earlier version of the output; anything else (bytes
     # overwritten, another run's file, a state the output lacks) is dropped for a copy
     path = tmp_path / "o.h5"
-    grid = pde.CartesianGrid([(0, 1)] * 3, SMALL)
-
-    def state(k):
-        d = _expected(k, SMALL)
-        return pde.FieldCollection([pde.ScalarField(grid, d[0]), pde.VectorField(grid, d[1:])])
-
+    state = _small_states()
     st = open_output(path, "")
     st.start_writing(state(0))
     for k in range(3):
