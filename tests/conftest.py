@@ -37,3 +37,29 @@ if WORKER:
 # right-hand side is what a serial warm-up costs (one core compiling, w - 1 idle). It saves
 # CPU time (each kernel compiled once), which helps only on a machine that has fewer free
 # cores than workers.
+
+
+import pytest  # noqa: E402 - after the numba settings above
+
+
+@pytest.fixture
+def ctrl_c_in_gmres(monkeypatch):
+    """``arm(armed, after=1)``: make ``krylov.gmres`` raise Ctrl-C as it reaches Python from
+    inside a numba call (a SystemError caused by a KeyboardInterrupt) on its ``after``-th
+    call once the list ``armed`` holds something."""
+    def arm(armed, after=1):
+        from pde_powder.stepping import krylov
+        real, calls = krylov.gmres, []
+
+        def gmres(*args, **kwargs):
+            if armed:
+                calls.append(1)
+            if len(calls) == after:
+                try:
+                    raise KeyboardInterrupt
+                except KeyboardInterrupt as exc:
+                    raise SystemError("returned a result with an exception set") from exc
+            return real(*args, **kwargs)
+
+        monkeypatch.setattr(krylov, "gmres", gmres)
+    return arm

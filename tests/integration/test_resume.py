@@ -162,7 +162,8 @@ def _interrupt_at(t_stop):
 
 
 @pytest.mark.parametrize("where", ["between steps", "inside a numba call"])
-def test_interrupted_run_keeps_its_output_and_resumes(tmp_path, monkeypatch, where):
+def test_interrupted_run_keeps_its_output_and_resumes(tmp_path, monkeypatch, ctrl_c_in_gmres,
+                                                     where):
     out = tmp_path / "a.h5"
     sim = Simulation(_scene(0.05), out, progress=False)
     if where == "between steps":
@@ -170,18 +171,8 @@ def test_interrupted_run_keeps_its_output_and_resumes(tmp_path, monkeypatch, whe
     else:
         # Ctrl-C inside a compiled kernel reaches Python as a SystemError caused by it
         # (the first linear solve after the state at 0.02 s is stored)
-        from pde_powder.stepping import krylov
-        real, armed = krylov.gmres, []
-
-        def gmres(*args, **kwargs):
-            if armed:
-                try:
-                    raise KeyboardInterrupt
-                except KeyboardInterrupt as exc:
-                    raise SystemError("returned a result with an exception set") from exc
-            return real(*args, **kwargs)
-
-        monkeypatch.setattr(krylov, "gmres", gmres)
+        armed = []
+        ctrl_c_in_gmres(armed)
         trackers = [CallbackTracker(lambda state, t: armed.append(t) if t >= 0.02 - 1e-12
                                     else None, interrupts=0.01)]
     with pytest.raises(RunInterrupted, match="continue it with resume"):

@@ -38,32 +38,13 @@ def test_save_interval_longer_than_the_run_stores_the_start_and_t_end(tmp_path, 
     st.close()
 
 
-def _interrupting_gmres(monkeypatch, armed, after=20):
-    """krylov.gmres raising Ctrl-C (as a numba call does) on its ``after``-th call once
-    ``armed`` holds something."""
-    from pde_powder.stepping import krylov
-    real, calls = krylov.gmres, []
-
-    def gmres(*args, **kwargs):
-        if armed:
-            calls.append(1)
-        if len(calls) == after:
-            try:
-                raise KeyboardInterrupt
-            except KeyboardInterrupt as exc:
-                raise SystemError("returned a result with an exception set") from exc
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(krylov, "gmres", gmres)
-
-
 @pytest.mark.parametrize("inside_a_step", [True, False])
-def test_interrupted_run_records_agree(tmp_path, monkeypatch, inside_a_step):
+def test_interrupted_run_records_agree(tmp_path, ctrl_c_in_gmres, inside_a_step):
     """After Ctrl-C the file's t_final, its segment and its last stored time agree, and
     the message names resume."""
     armed = []
     if inside_a_step:
-        _interrupting_gmres(monkeypatch, armed)
+        ctrl_c_in_gmres(armed, after=20)
         stop = CallbackTracker(lambda s, t: armed.append(t) if t >= 0.02 - 1e-12 else None,
                                interrupts=0.01)
     else:
