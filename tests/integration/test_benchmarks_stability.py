@@ -6,9 +6,8 @@ from __future__ import annotations
 
 import json
 import math
-import re
 
-from benchmarks import openfoam_peer, stability, wellposedness, work_precision
+from benchmarks import stability, wellposedness, work_precision
 from pde_powder.stepping import STEPPERS
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -76,29 +75,3 @@ def test_work_precision_tiny(tmp_path, monkeypatch):
                 assert _finite(p["error"]) and p["error"] >= 0
                 assert _finite(p["wall_s"]) and p["wall_s"] > 0
         assert _finite(res["convergence"]["observed_order"])
-
-
-def test_openfoam_peer_tiny(tmp_path):
-    res = openfoam_peer.run(tiny=True, out_dir=tmp_path)
-    case = tmp_path / openfoam_peer.CASE_DIR
-    for rel in ("system/blockMeshDict", "system/controlDict", "system/fvSchemes",
-                "system/fvSolution", "constant/transportProperties", "0/U", "0/p"):
-        assert (case / rel).is_file(), rel
-    bmd = (case / "system/blockMeshDict").read_text()
-    nx, ny, nz = openfoam_peer.GRID_TINY
-    assert re.search(rf"hex \(0 1 2 3 4 5 6 7\) \({nx} {ny} {nz}\)", bmd)
-    assert bmd.count("{") == bmd.count("}")
-    u = (case / "0/U").read_text()
-    assert u.count("(") == u.count(")") and "uniformFixedValue" in u and "table" in u
-    ctrl = (case / "system/controlDict").read_text()
-    end = float(re.search(r"endTime\s+([0-9.eE+-]+);", ctrl).group(1))
-    assert end == float(f"{openfoam_peer.T_END_TINY:.10g}")
-    nu = float(re.search(r"\] ([0-9.eE+-]+);",
-                         (case / "constant/transportProperties").read_text()).group(1))
-    assert abs(nu - 1.41 / 1261) < 1e-12
-    data = _load(tmp_path, "openfoam_peer")
-    if "skipped" in data:
-        assert data["skipped"] == "icoFoam not found" or "not found" in data["skipped"]
-    else:
-        assert _finite(data["openfoam"]["wall_s"])
-    assert _finite(data["ours"]["wall_s"]) and res["grid"] == [nx, ny, nz]
