@@ -17,11 +17,11 @@ every ``SAVE_EVERY`` = T/32 in memory; the observables are taken over the last h
 
 * ``dead_zone_height_cm``: the mean over x of the dead-zone height h(x) of
   :func:`pde_powder.viz.deadzone.dead_zone` (a cell is dead where max |v| over the window is
-  below ``fraction * v0``; h is the top of the bottom-connected dead run of a column, maximised
-  over y), for the paper's criterion ``fraction = 0.05`` and the stricter ``0.005`` and
+  below ``fraction * v0``; h is the apex of the dead region connected to the floor in the
+  YZ plane at x), for the paper's criterion ``fraction = 0.05`` and the stricter ``0.005`` and
   ``0.0005`` (suffixes ``_0.5pct``, ``_0.05pct``); ``dead_fraction``: the share of dead cells.
-  h(x) takes the deadest column of each x, so it is the full height H wherever the middle
-  of the box is at rest; the dead fraction is the more telling number there;
+  h(x) is the full height H wherever a still region joins the floor to the free surface (the
+  middle of a box at rest); the dead fraction is the more telling number there;
 * ``wall_force_N``: the x force that the powder passes to the moving walls,
   ``(|F_x(y_lo)| + |F_x(y_hi)|) / 2`` from the scheme's face fluxes
   (:func:`pde_powder.diagnostics.reductions.wall_forces`), averaged over the stored states of

@@ -216,16 +216,21 @@ def fig_eps_plane(run: RunData, i: int, z: float = 0.0252):
 
 
 def fig_dead_zone(dz: DeadZone):
-    """Fig. 12: dead-zone height h(x) (cm) against x (cm)."""
+    """Fig. 12: dead-zone height h(x) (cm) against x (cm); open markers where the
+    floor-anchored region reaches the free surface (no triangle, h = H)."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4), layout="constrained")
-    ax.plot(CM * dz.x, CM * dz.height, marker="o", label="h_s (simulation)")
+    line, = ax.plot(CM * dz.x, CM * dz.height, marker="o", label="h_s (simulation)")
+    full = np.asarray(dz.reaches_surface, dtype=bool)
+    if full.any():
+        ax.plot(CM * dz.x[full], CM * dz.height[full], "o", mfc="white", mec=line.get_color(),
+                label="reaches the free surface (no triangle)")
     ax.set_xlabel("x (cm)")
     ax.set_ylabel("dead-zone height h (cm)")
     ax.set_ylim(bottom=0.0)
     t0, t1 = dz.window
-    ax.set_title(f"max |v| < {CM * dz.threshold:.3g} cm/s over t = {t0:.4g} to {t1:.4g} s",
-                 fontsize="medium")
+    ax.set_title(f"floor-anchored max |v| < {CM * dz.threshold:.3g} cm/s over t = {t0:.4g} "
+                 f"to {t1:.4g} s", fontsize="medium")
     ax.legend(fontsize="small")
     return fig
 

@@ -175,6 +175,10 @@ def test_dead_zone_on_prescribed_triangle(tmp_path):
     assert dz.column_height[0, 3] == pytest.approx(0.01)  # y = 3.5 cm: z_top = 0.525 cm
     assert dz.column_height[2, 7] == pytest.approx(0.04)
     assert dz.column_height[5, 8] == pytest.approx(0.01)
+    # the planes rise from the floor and narrow upwards; the 1-cell apex at x = 0.5, 5.5 cm
+    # is too low to call a triangle
+    np.testing.assert_array_equal(dz.triangle, [False, True, True, True, True, False])
+    assert not dz.reaches_surface.any() and not dz.touches_y_walls.any()
 
     # a shorter window (2.16, 2.6 s): live cells reach 0.06 v0, still above 0.05 v0 ...
     short = dead_zone(run, window=0.5)
@@ -184,6 +188,7 @@ def test_dead_zone_on_prescribed_triangle(tmp_path):
     everything = dead_zone(run, threshold_fraction=0.1, window=0.5)
     assert everything.mask.all()
     np.testing.assert_allclose(everything.height, 0.08, atol=1e-12)
+    assert everything.reaches_surface.all() and not everything.triangle.any()
 
     # CSV: a comment header with threshold and window, then x_cm,height_cm
     csv_path = dead_zone_csv(dz, tmp_path / "out" / "dead_zone.csv")
@@ -193,10 +198,12 @@ def test_dead_zone_on_prescribed_triangle(tmp_path):
     t0, t1 = map(float, re.search(r"window = ([0-9.eE+-]+) s to ([0-9.eE+-]+) s", lines[0]).groups())
     assert thr == pytest.approx(0.0065) and (t0, t1) == pytest.approx((0.84, 2.6))
     rows = list(csv.reader(lines[1:]))
-    assert rows[0] == ["x_cm", "height_cm"]
+    assert rows[0] == ["x_cm", "height_cm", "reaches_surface", "triangle"]
     values = np.array(rows[1:], dtype=float)
     np.testing.assert_allclose(values[:, 0], [0.5, 1.5, 2.5, 3.5, 4.5, 5.5], atol=1e-9)
     np.testing.assert_allclose(values[:, 1], EXPECTED_H_CM, atol=1e-9)
+    np.testing.assert_array_equal(values[:, 2], 0)
+    np.testing.assert_array_equal(values[:, 3], [0, 1, 1, 1, 1, 0])
 
 
 def test_dead_zone_uses_whole_run_when_shorter_than_period(tmp_path):
@@ -259,7 +266,7 @@ def test_make_all_figures_writes_every_file(tmp_path):
         data = p.read_bytes()
         assert len(data) > len(PNG_SIGNATURE) and data.startswith(PNG_SIGNATURE), p.name
     lines = (out / CSV_FILE).read_text().splitlines()
-    assert lines[0].startswith("#") and lines[1] == "x_cm,height_cm"
+    assert lines[0].startswith("#") and lines[1] == "x_cm,height_cm,reaches_surface,triangle"
     assert len(lines) == 2 + cells[0]
     import matplotlib.pyplot as plt
 
