@@ -1,11 +1,14 @@
-"""``python -m benchmarks NAME [--tiny] [--out DIR]``: run a named benchmark."""
+"""``python -m benchmarks NAME [--tiny] [--out DIR] [OPTIONS]``: run a named benchmark.
+
+A benchmark module with a ``main(argv, tiny=, out_dir=)`` takes its own OPTIONS (e.g.
+``python -m benchmarks wall_study --variant as-written``); the others take none."""
 
 from __future__ import annotations
 
 import argparse
 import importlib
 
-BENCHMARKS = ("semi_implicit", "fine_grid", "kernels", "tolerance", "linear_solver", "nonlinear", "stepper_comparison", "throughput", "scaling", "reduced_terms", "stability", "wellposedness", "work_precision", "openfoam_peer", "sensitivity", "storage")
+BENCHMARKS = ("semi_implicit", "fine_grid", "kernels", "tolerance", "linear_solver", "nonlinear", "stepper_comparison", "throughput", "scaling", "reduced_terms", "stability", "wellposedness", "work_precision", "openfoam_peer", "sensitivity", "storage", "wall_study")
 
 
 def main(argv=None) -> int:
@@ -15,8 +18,12 @@ def main(argv=None) -> int:
                         help="tiny grids, short runs, fewer repeats (a smoke test)")
     parser.add_argument("--out", default="benchmarks/results",
                         help="folder for the JSON and PNG (default: benchmarks/results)")
-    args = parser.parse_args(argv)
+    args, rest = parser.parse_known_args(argv)
     module = importlib.import_module(f"benchmarks.{args.name}")
+    if hasattr(module, "main"):
+        return module.main(rest, tiny=args.tiny, out_dir=args.out)
+    if rest:
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
     module.run(tiny=args.tiny, out_dir=args.out)
     return 0
 

@@ -130,9 +130,38 @@ def _at_switch(t: float, period: float) -> bool:
     return min(frac, 0.5 - frac) < 1e3 * SWITCH_TOL
 
 
+def wall_force_samples(sim: Simulation, times: np.ndarray, data: np.ndarray):
+    """The moving walls' x force and its frictional limit at every stored state of ``data``
+    (nt, 4, ...) that is neither at t = 0 nor at a wall switch: ``(indices, force_N,
+    limit_N)``, with force ``(|F_x(y_lo)| + |F_x(y_hi)|) / 2`` from the scheme's face fluxes
+    and limit ``sum P(eps) sin(phi) dA`` over the two walls' faces, halved (NaN for a
+    Newtonian material, which has no frictional limit)."""
+    scene, grid, m = sim.scene, sim.grid, sim.scene.material
+    period = wall_period(scene)
+    dx = grid.discretization
+    area_y = float(dx[0] * dx[2])
+    powder = m.kind == "powder"
+    sin_phi = math.sin(math.radians(m.phi_deg)) if powder else math.nan
+    idx, force, limit = [], [], []
+    for i, t in enumerate(times):
+        if _at_switch(float(t), period) or t <= 0:
+            continue
+        state = sim.state0.copy()
+        state.data[...] = data[i]
+        f = wall_forces(sim.pde.face_fluxes(state, float(t)), dx, grid.periodic)
+        lim = math.nan
+        if powder:
+            P = pressure_np(data[i, 0], m.Fr, m.eps_min, m.eps_max, m.eta, m.p, m.delta)
+            lim = 0.5 * area_y * sin_phi * (P[:, 0, :].sum() + P[:, -1, :].sum())
+        idx.append(i)
+        force.append(0.5 * (abs(f["y_lo"][0]) + abs(f["y_hi"][0])))
+        limit.append(lim)
+    return np.asarray(idx, dtype=int), np.asarray(force, float), np.asarray(limit, float)
+
+
 def observables(sim: Simulation, times: np.ndarray, data: np.ndarray, window: float) -> dict:
     """The observables (see the module docstring) of the stored states ``data`` (nt, 4, ...)."""
-    scene, grid, m = sim.scene, sim.grid, sim.scene.material
+    scene, grid = sim.scene, sim.grid
     period = wall_period(scene)
     x, y, z = (np.asarray(c, dtype=float) for c in grid.axes_coords)
     size = tuple(float(hi - lo) for lo, hi in grid.axes_bounds)
@@ -149,29 +178,13 @@ def observables(sim: Simulation, times: np.ndarray, data: np.ndarray, window: fl
         out["window"] = list(dz.window)
     tol = 1e-9 * max(abs(float(times[-1])), window)
     in_win = times >= times[-1] - window - tol
-    sin_phi = math.sin(math.radians(m.phi_deg))
-    dx = grid.discretization
-    area_y = float(dx[0] * dx[2])
-    force, limit, ratio, ratio_all = [], [], [], []
-    for i, t in enumerate(times):
-        if _at_switch(float(t), period) or t <= 0:
-            continue
-        state = sim.state0.copy()
-        state.data[...] = data[i]
-        f = wall_forces(sim.pde.face_fluxes(state, float(t)), dx, grid.periodic)
-        P = pressure_np(data[i, 0], m.Fr, m.eps_min, m.eps_max, m.eta, m.p, m.delta)
-        lim = 0.5 * area_y * sin_phi * (P[:, 0, :].sum() + P[:, -1, :].sum())
-        fx = 0.5 * (abs(f["y_lo"][0]) + abs(f["y_hi"][0]))
-        ratio_all.append(fx / lim)
-        if in_win[i]:
-            force.append(fx)
-            limit.append(lim)
-            ratio.append(fx / lim)
-    out["wall_force_N"] = float(np.mean(force))
-    out["friction_limit_N"] = float(np.mean(limit))
-    out["force_ratio"] = float(np.mean(ratio))
-    out["force_ratio_max"] = float(np.max(ratio_all))
-    out["n_force_samples"] = len(force)
+    idx, fx, lim = wall_force_samples(sim, times, data)
+    win = in_win[idx]
+    out["wall_force_N"] = float(np.mean(fx[win]))
+    out["friction_limit_N"] = float(np.mean(lim[win]))
+    out["force_ratio"] = float(np.mean(fx[win] / lim[win]))
+    out["force_ratio_max"] = float(np.max(fx / lim))
+    out["n_force_samples"] = int(np.count_nonzero(win))
     ic = tuple(int(np.argmin(np.abs(c - s / 2))) for c, s in zip((x, y, z), size))
     out["centre_cell"] = list(ic)
     out["centre_eps"] = float(np.mean(data[in_win, 0][:, ic[0], ic[1], ic[2]]))
@@ -247,7 +260,9 @@ def file_observables(path, window: float | None = None, regular_only: bool = Tru
     out["stored_times_used"] = times.tolist()
     out["eps_min_end"] = float(eps_end.min())
     out["eps_max_end"] = float(eps_end.max())
-    out["cells_below_eps_min_end"] = int(np.count_nonzero(eps_end < sim.scene.material.eps_min))
+    eps_min = getattr(sim.scene.material, "eps_min", None)  # a Newtonian fluid has none
+    out["cells_below_eps_min_end"] = (None if eps_min is None
+                                      else int(np.count_nonzero(eps_end < eps_min)))
     return out
 
 

@@ -1,0 +1,370 @@
+"""The wall study: which modelling choice gives the paper's dead zone (``docs/results.md``,
+"Wall study").
+
+``python -m benchmarks wall_study --variant NAME [--grid 2mm|4mm|5.6mm] [--t-end S]`` runs one
+variant of the ``paper-box`` scene (``VARIANTS``: a name and ``--set`` overrides) on one grid
+(``GRIDS``; default 2 mm, two periods), stores its states in ``out/wall_study/NAME-GRID.h5``
+and writes its record ``benchmarks/results/wall_study/NAME-GRID.json``. A rerun continues an
+unfinished output file (``Simulation(..., resume=True)``, as ``pde-powder run --resume``) and
+skips the run of a finished one (the record is rewritten from the file). A variant whose
+overrides fail scene validation (a key this version does not have) is recorded with
+``status = "not available"`` and the validation message, and nothing runs.
+``--table`` prints the markdown table of all records (``_wall_study_report.table``);
+``--figures`` draws Figs. 3, 9 and 12 side by side for every variant whose output file is
+present, into ``docs/figures/wall-study/NAME-GRID.png``.
+
+The record's observables (all over the last wall period T of the run, the stored states
+with T <= t <= 2T for the default two periods; ``measure`` gives the definitions):
+wall force against the frictional limit (``benchmarks.sensitivity.file_observables``),
+penetration length of v_x per moving wall at z = H/4, H/2, 3H/4
+(:func:`pde_powder.viz.penetration.wall_penetration`), mean and max |v| in the bulk (the
+cells not touching a wall), the dead-zone height h(x) at 1 % and 5 % of v0 with its
+triangle flags (:func:`pde_powder.viz.deadzone.dead_zone`), the smallest and largest eps,
+the median effective viscosity (powder), mass drift and the run's wall time.
+
+``newtonian`` takes its material from the ``as-written`` record of the same grid: viscosity
+= the median effective viscosity of that run over its last period, density rho_s = 1400
+kg/m^3 with eps0 = its centre eps at t = 0 (the same bulk density), and sound speed = the
+larger of the powder's acoustic speed sqrt(dP/deps / rho_s) at that eps and the speed at
+which the viscous stress mu v0 / (W/2) changes the density by ``NEWTONIAN_DENSITY_TOL``
+(1 %; with mu of the still bulk, about 2e4 Pa s, that is about 100 m/s, so the fluid stays
+nearly incompressible). Run ``as-written`` first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+from pde.solvers.base import ConvergenceError
+
+from pde_powder.diagnostics import SimulationUnstable
+from pde_powder.io import read_output, read_resume_point
+from pde_powder.physics.rheology import (
+    frictional_viscosities_np,
+    j2_invariant_np,
+    pressure_np,
+    sound_speed_powder_np,
+)
+from pde_powder.scene import SceneError, load_scene
+from pde_powder.scene.builtins import T, V0, W
+from pde_powder.simulation import Simulation
+from pde_powder.viz.deadzone import dead_zone, window_indices
+from pde_powder.viz.penetration import mean_abs_vx, wall_penetration
+from pde_powder.viz.rundata import RunData, load_run
+
+from .fine_grid import read_output_segments
+from .sensitivity import file_observables
+from .stepper_comparison import _json_safe
+
+SCENE = "paper-box"
+GRIDS = {"2mm": [14, 112, 26], "4mm": [7, 56, 13], "5.6mm": [5, 40, 9]}
+DEFAULT_GRID = "2mm"
+T_END = 2 * T
+OUT_DIR = Path("out/wall_study")
+RESULTS_DIR = Path("benchmarks/results/wall_study")
+FIGURES_DIR = Path("docs/figures/wall-study")
+THRESHOLDS = (0.01, 0.05)  #: dead-zone thresholds, fractions of v0
+HEIGHTS = (0.25, 0.5, 0.75)  #: penetration heights, fractions of H
+STICK = ["walls.y_lo.stick_layer=true", "walls.y_hi.stick_layer=true"]
+#: MFiX's viscosity cap (spec, model.md section 2), which also let the explicit RK4 run of
+#: docs/results.md step at 5.1e-6 s on 5.6 mm cells (uncapped: about 2e-8 s)
+MU_CAP = 100.0
+#: 10 x the spec's default gdot_min (1e-2 v0 / H): P sin^2(phi) / gdot_min is then at most
+#: about 4e3 Pa s at the floor, so the cap, not gdot_min, bounds the still bulk
+GDOT_MIN_EXPLICIT = 1e-2 * V0 / 0.0508
+#: gdot_min at which P sin^2(phi) / gdot_min meets the cap at the floor pressure (about
+#: 400 Pa): the still bulk then has a viscosity proportional to P, so growing with depth
+GDOT_MIN_PRESSURE = 1.0
+#: the newtonian variant's largest density change under its viscous stress (see
+#: newtonian_overrides): a fluid as stiff as the powder (c = 3.6 m/s) and as viscous as its
+#: still bulk would be compressed by an order of one where the no-slip walls drag it
+NEWTONIAN_DENSITY_TOL = 0.01
+
+
+def _friction(deg: float) -> list[str]:
+    return [f"walls.y_lo.friction_deg={deg!r}", f"walls.y_hi.friction_deg={deg!r}"]
+
+
+#: name -> --set overrides of paper-box and what the variant tests
+VARIANTS: dict[str, dict] = {
+    "as-written": {"overrides": [], "note": "the scene as it is: no slip on every wall face, "
+                   "uncapped viscosity"},
+    "stick-layer": {"overrides": STICK, "note": "the first cell layer at each moving wall "
+                    "carries the wall velocity (the paper's assumption)"},
+    "stick-layer-capped": {
+        "overrides": [*STICK, f"material.mu_cap={MU_CAP!r}",
+                      f"material.gdot_min={GDOT_MIN_EXPLICIT!r}"],
+        "note": "stick layer with the cap and strain-rate floor an explicit code needs"},
+    **{f"friction-{d}": {"overrides": _friction(float(d)),
+                         "note": f"Coulomb moving walls, phi_w = {d} deg; static walls no slip"}
+       for d in (15, 25, 40)},
+    "newtonian": {"overrides": None, "note": "constant viscosity of the bulk's order (derived "
+                  "from the as-written record of the same grid)"},
+    "capped-friction-walls": {
+        "overrides": [*STICK, f"material.mu_cap={MU_CAP!r}",
+                      f"material.gdot_min={GDOT_MIN_PRESSURE!r}"],
+        "note": "a capped frictional viscosity that grows with pressure (depth) everywhere, "
+                "behind stick walls"},
+}
+
+
+def grid_label(cells) -> str:
+    """A grid's name in ``GRIDS``, else ``NXxNYxNZ``."""
+    for name, g in GRIDS.items():
+        if list(g) == list(cells):
+            return name
+    return "x".join(str(int(c)) for c in cells)
+
+
+def record_path(name: str, grid: str, results_dir=RESULTS_DIR) -> Path:
+    """The record file of variant ``name`` on grid ``grid``."""
+    return Path(results_dir) / f"{name}-{grid}.json"
+
+
+def command(name: str, grid: str, t_end: float | None = None) -> str:
+    """The command that makes the record ``name``-``grid``."""
+    words = ["python -m benchmarks wall_study --variant", name]
+    if grid != DEFAULT_GRID:
+        words += ["--grid", grid]
+    if t_end is not None and abs(t_end - T_END) > 1e-12:
+        words += ["--t-end", f"{t_end:g}"]
+    return " ".join(words)
+
+
+def newtonian_overrides(base: dict) -> tuple[list[str], dict]:
+    """The ``newtonian`` material from an ``as-written`` record (module docstring)."""
+    from pde_powder.scene.classes import PowderMaterial
+
+    m = PowderMaterial()
+    eps0 = float(base["centre_eps_t0"])
+    mu = float(base["viscosity_Pa_s"]["median"])
+    c_powder = float(sound_speed_powder_np(eps0, m.rho_s, m.Fr, m.eps_min, m.eps_max, m.eta,
+                                           m.p, m.delta))
+    c_stress = math.sqrt(mu * V0 / (0.5 * W) / (m.rho_s * NEWTONIAN_DENSITY_TOL))
+    c = max(c_powder, c_stress)
+    derived = {"mu_Pa_s": mu, "rho_s": m.rho_s, "eps0": eps0, "sound_speed_m_s": c,
+               "sound_speed_powder_m_s": c_powder, "sound_speed_stress_m_s": c_stress,
+               "from": f"as-written-{base['grid']}.json: mu = its median effective viscosity "
+                       "over the last period; eps0 = its centre eps at t = 0; c = the larger "
+                       "of the powder's sqrt(dP/deps / rho_s) at eps0 and the speed at which "
+                       "the viscous stress mu v0 / (W/2) compresses the fluid by "
+                       f"{NEWTONIAN_DENSITY_TOL:g} (P = rho_s c^2 (eps/eps0 - 1))"}
+    table = (f'material={{kind="newtonian",mu={mu!r},rho_s={m.rho_s!r},eps0={eps0!r},'
+             f'sound_speed={c!r}}}')
+    return [table], derived
+
+
+def scene_for(overrides, cells, t_end, save_every: float | None = None):
+    """paper-box on ``cells`` to ``t_end`` (s) with ``overrides``, storing every
+    ``save_every`` s (default the scene's, T/16) (raises SceneError)."""
+    base = [f"grid.cells=[{','.join(str(int(c)) for c in cells)}]", f"run.t_end={t_end!r}",
+            "diagnostics.progress=false"]
+    if save_every is not None:
+        base += [f"run.save_every={save_every!r}", f"diagnostics.every={save_every!r}"]
+    return load_scene(SCENE, [*base, *overrides])
+
+
+def effective_viscosity(run: RunData, idx) -> np.ndarray:
+    """The powder's mu (Pa s) of every cell of the stored states ``idx``, from central
+    differences of the cell-centred v (one-sided at the walls): an estimate of the
+    bulk's viscosity, not the scheme's face values."""
+    m = run.scene.material
+    dx = [c[1] - c[0] if len(c) > 1 else 1.0 for c in run.coords]
+    sin_phi = math.sin(math.radians(m.phi_deg))
+    out = []
+    for i in idx:
+        g = np.zeros(run.v.shape[2:] + (3, 3))
+        for a in range(3):
+            for b in range(3):
+                if run.v.shape[2 + b] > 1:
+                    g[..., a, b] = np.gradient(run.v[i, a], dx[b], axis=b)
+        D = -0.5 * (g + np.swapaxes(g, -1, -2))
+        J2 = j2_invariant_np(D[..., 0, 0], D[..., 1, 1], D[..., 2, 2], D[..., 0, 1],
+                             D[..., 1, 2], D[..., 0, 2])
+        P = pressure_np(run.eps[i], m.Fr, m.eps_min, m.eps_max, m.eta, m.p, m.delta)
+        mu, _ = frictional_viscosities_np(P, J2, np.trace(g, axis1=-2, axis2=-1), sin_phi,
+                                          m.gdot_min, m.mu_cap or 0.0)
+        out.append(mu)
+    return np.asarray(out)
+
+
+def _dz_summary(dz) -> dict:
+    h = 100.0 * dz.height
+    return {"threshold_m_s": dz.threshold, "h_of_x_cm": h.tolist(),
+            "mean_cm": float(h.mean()), "min_cm": float(h.min()), "max_cm": float(h.max()),
+            "triangle": dz.triangle.tolist(), "reaches_surface": dz.reaches_surface.tolist(),
+            "touches_y_walls": dz.touches_y_walls.tolist(),
+            "triangle_planes": int(dz.triangle.sum()), "planes": int(len(h))}
+
+
+def _on_save_grid(run: RunData) -> RunData:
+    """``run`` with only the states on its ``run.save_every`` grid, as
+    :func:`benchmarks.sensitivity.file_observables` takes them (a run continued in pieces
+    also stores the state where each piece stopped)."""
+    every = run.scene.run.save_every
+    t = run.times
+    keep = np.abs(t - np.round(t / every) * every) <= 1e-9 * max(every, float(np.abs(t).max()))
+    return dataclasses.replace(run, times=t[keep], eps=run.eps[keep], v=run.v[keep])
+
+
+def measure(path, window: float | None = None) -> dict:
+    """The study's observables of the output file ``path`` over its last ``window`` s
+    (default one wall period): see the module docstring and docs/results.md."""
+    run = _on_save_grid(load_run(path))
+    scene, m = run.scene, run.scene.material
+    idx = window_indices(run, window)
+    obs = file_observables(path, window)
+    out: dict = {"window_s": [float(run.times[idx[0]]), float(run.times[idx[-1]])],
+                 "t_final_s": float(run.times[-1]), "stored_states": int(len(run.times))}
+    wf = {"force_N": obs["wall_force_N"], "material_limit_N": obs["friction_limit_N"],
+          "ratio": obs["force_ratio"], "ratio_max": obs["force_ratio_max"],
+          "samples": obs["n_force_samples"]}
+    phi_w = getattr(scene.walls.y_lo, "friction_deg", None)
+    if phi_w is not None and m.kind == "powder":
+        # the Coulomb wall's own limit, tan(phi_w) sum P dA, from the same wall pressure
+        lim = obs["friction_limit_N"] * math.tan(math.radians(phi_w)) / math.sin(
+            math.radians(m.phi_deg))
+        wf.update(wall_friction_deg=phi_w, wall_limit_N=lim, wall_ratio=obs["wall_force_N"] / lim)
+    out["wall_force"] = wf
+    W, L, H = run.size
+    speeds = {side: abs(w.speed) for side, w in scene.walls.items()
+              if side in ("y_lo", "y_hi") and w.moving and w.speed}
+    pen = wall_penetration(mean_abs_vx(run, idx), run.y, run.z, run.size,
+                           [f * H for f in HEIGHTS], speeds, x_coords=run.x)
+    out["penetration_cm"] = {side: {f"{f:g}H": 100.0 * lengths[f * H] for f in HEIGHTS}
+                             for side, lengths in pen.items()}
+    speed = np.sqrt(np.sum(run.v[idx] ** 2, axis=1)) / run.v0
+    bulk = speed[:, 1:-1, 1:-1, 1:]  # cells with no face on a wall (the top layer is free)
+    out["speed_over_v0"] = {"mean": float(speed.mean()), "max": float(speed.max())}
+    out["bulk_speed_over_v0"] = ({"mean": float(bulk.mean()), "max": float(bulk.max())}
+                                 if bulk.size else {"mean": None, "max": None})
+    out["dead_zone"] = {f"{100 * f:g}%": _dz_summary(dead_zone(run, f, window))
+                        for f in THRESHOLDS}
+    eps_w = run.eps[idx]
+    out["eps"] = {"min": float(eps_w.min()), "max": float(eps_w.max()),
+                  "min_end": obs["eps_min_end"], "max_end": obs["eps_max_end"],
+                  "min_all": float(run.eps.min()), "max_all": float(run.eps.max())}
+    out["centre_eps"], out["centre_eps_t0"] = obs["centre_eps"], obs["centre_eps_t0"]
+    total = run.eps.reshape(len(run.times), -1).sum(axis=1)
+    out["mass_drift"] = float((total[-1] - total[0]) / total[0])
+    if m.kind == "powder":
+        mu = effective_viscosity(run, idx)
+        q = np.percentile(mu, [25, 50, 75])
+        out["viscosity_Pa_s"] = {"q25": float(q[0]), "median": float(q[1]), "q75": float(q[2])}
+    return out
+
+
+def run_variant(name: str, grid: str = DEFAULT_GRID, *, cells=None, t_end: float | None = None,
+                out_dir=OUT_DIR, results_dir=RESULTS_DIR) -> dict:
+    """Run (or continue, or skip when finished) one variant and write its record; returns
+    it. ``cells`` overrides the grid of ``grid`` (a test's tiny grid; the record is then
+    named by the cell counts); ``t_end`` (s) defaults to two periods."""
+    if name not in VARIANTS:
+        raise SystemExit(f"unknown variant {name!r}; choose from {', '.join(VARIANTS)}")
+    cells = list(GRIDS[grid] if cells is None else cells)
+    label = grid if cells == GRIDS.get(grid) else grid_label(cells)
+    t_end = T_END if t_end is None else float(t_end)
+    rec: dict = {"variant": name, "grid": label, "cells": cells, "t_end_s": t_end,
+                 "note": VARIANTS[name]["note"], "command": command(name, label, t_end)}
+    path = record_path(name, label, results_dir)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    overrides = VARIANTS[name]["overrides"]
+    if overrides is None:
+        base_path = record_path("as-written", label, results_dir)
+        if not base_path.is_file():
+            raise SystemExit(f"{name}: needs the as-written record {base_path} first: "
+                             f"{command('as-written', label, t_end)}")
+        overrides, rec["derived"] = newtonian_overrides(json.loads(base_path.read_text()))
+    rec["overrides"] = list(overrides)
+    try:
+        scene = scene_for(overrides, cells, t_end)
+    except SceneError as exc:
+        rec.update(status="not available", reason=str(exc))
+        return _write(path, rec)
+    out = Path(out_dir) / f"{name}-{label}.h5"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    done = out.is_file() and read_resume_point(out).t >= t_end * (1 - 1e-9)
+    rec["output"] = str(out)
+    if not done:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            # compile (or load from the cache) this variant's kernels outside the timed run
+            Simulation(scene_for(overrides, [2, 6, 3], T / 256, T / 256), progress=False).run()
+            sim = Simulation(scene, out, progress=False, resume=out.is_file())
+        t0 = time.perf_counter()
+        try:
+            with np.errstate(all="ignore"):
+                sim.run()
+        except (SimulationUnstable, ConvergenceError, FloatingPointError) as exc:
+            rec.update(status="failed", reason=f"{type(exc).__name__}: {str(exc)[:300]}",
+                       wall_time_s=time.perf_counter() - t0)
+            return _write(path, rec)
+    segments = read_output_segments(out)
+    rec["wall_time_s"] = float(sum(s.get("wall_time_s", 0.0) for s in segments))
+    rec["segments"] = len(segments)
+    storage = read_output(out)
+    try:
+        rec["counts"] = dict(storage.info.get("counts", {}))
+        rec["stop_reason"] = storage.info.get("stop_reason")
+    finally:
+        storage.close()
+    rec.update(measure(out))
+    rec["status"] = "ok"
+    return _write(path, rec)
+
+
+def _write(path: Path, rec: dict) -> dict:
+    path.write_text(json.dumps(_json_safe(rec), indent=1) + "\n", encoding="utf-8")
+    print(f"wall_study {rec['variant']} {rec['grid']}: {rec['status']}"
+          + (f" ({rec['reason']})" if rec.get("reason") else "") + f" -> {path}", flush=True)
+    return rec
+
+
+def load_records(results_dir=RESULTS_DIR) -> list[dict]:
+    """Every record in ``results_dir``, in the order of ``VARIANTS`` and then ``GRIDS``."""
+    recs = [json.loads(p.read_text()) for p in sorted(Path(results_dir).glob("*.json"))]
+    order = {n: i for i, n in enumerate(VARIANTS)}
+    grids = {g: i for i, g in enumerate(GRIDS)}
+    return sorted(recs, key=lambda r: (order.get(r["variant"], 99), grids.get(r["grid"], 99),
+                                       r["grid"]))
+
+
+def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
+    """``python -m benchmarks wall_study [--tiny]`` without options: ``as-written`` and
+    ``newtonian`` (tiny: on 3 x 16 x 5 cells for T/8, into ``out_dir``/wall_study)."""
+    results = Path(out_dir) / "wall_study"
+    kw = dict(cells=[3, 16, 5], t_end=T / 8, out_dir=Path(out_dir) / "wall_study_out") if tiny else {}
+    return {n: run_variant(n, "5.6mm" if not tiny else DEFAULT_GRID, results_dir=results, **kw)
+            for n in ("as-written", "newtonian")}
+
+
+def main(argv=None, tiny: bool = False, out_dir="benchmarks/results") -> int:
+    """The command line (module docstring); ``out_dir`` holds ``wall_study/`` records."""
+    from . import _wall_study_report as report
+
+    p = argparse.ArgumentParser(prog="python -m benchmarks wall_study", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--variant", choices=list(VARIANTS), help="run this variant")
+    p.add_argument("--grid", choices=list(GRIDS), default=DEFAULT_GRID)
+    p.add_argument("--t-end", type=float, default=None, help="end time (s), default 2T")
+    p.add_argument("--table", action="store_true", help="print the markdown table")
+    p.add_argument("--figures", action="store_true", help="draw Figs. 3, 9, 12 per variant")
+    args = p.parse_args(argv)
+    results = Path(out_dir) / "wall_study"
+    if not (args.variant or args.table or args.figures):
+        run(tiny=tiny, out_dir=out_dir)
+    if args.variant:
+        run_variant(args.variant, args.grid, t_end=args.t_end, results_dir=results)
+    if args.table:
+        print(report.table(load_records(results)))
+    if args.figures:
+        for path in report.figures(load_records(results), FIGURES_DIR):
+            print(f"wrote {path}")
+    return 0
