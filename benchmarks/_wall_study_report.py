@@ -92,8 +92,9 @@ def _png(fig) -> np.ndarray:
 
 def variant_figure(path, out_png: Path, title: str) -> Path:
     """Figs. 3 (v_x on z = 2.92 cm), 9 (|v| on YZ planes) and 12 (h(x) at 5 % and 1 % of
-    v0) of the output file ``path``, side by side; Figs. 3 and 9 at the stored time nearest
-    the middle of the last stroke (t_end - T/4)."""
+    v0) of the output file ``path`` in one image (Fig. 3 across the top, Figs. 9 and 12
+    side by side below); Figs. 3 and 9 at the stored time nearest the middle of the last
+    stroke (t_end - T/4)."""
     plt = _pyplot()
     run = load_run(path)
     i = select_time(run, float(run.times[-1]) - 0.25 * (run.period or 0.0))
@@ -104,11 +105,16 @@ def variant_figure(path, out_png: Path, title: str) -> Path:
     ax.lines[0].set_label("|v| < 5 % v0")
     ax.legend(fontsize="small")
     ax.set_ylim(0.0, 100 * run.size[2] * 1.05)
-    images = [_png(fig_vx_plane(run, i)), _png(fig_speed_yz(run, i)), _png(f12)]
-    widths = [im.shape[1] / im.shape[0] for im in images]
-    fig, axes = plt.subplots(1, 3, figsize=(4.0 * sum(widths), 4.4),
-                             gridspec_kw={"width_ratios": widths})
-    for a, im in zip(axes, images):
+    f3, f9, f12 = _png(fig_vx_plane(run, i)), _png(fig_speed_yz(run, i)), _png(f12)
+    # Fig. 3 is long and flat (L / W = 8): across the top; Figs. 9 and 12 side by side below
+    h_px, w_px = f9.shape[0] + f3.shape[0] * (f9.shape[1] + f12.shape[1]) / f3.shape[1], \
+        f9.shape[1] + f12.shape[1] * f9.shape[0] / f12.shape[0]
+    fig = plt.figure(figsize=(w_px / 100, h_px / 100 + 0.4))
+    grid = fig.add_gridspec(2, 2, height_ratios=[h_px - f9.shape[0], f9.shape[0]],
+                            width_ratios=[f9.shape[1], w_px - f9.shape[1]])
+    panels = ((grid[0, :], f3), (grid[1, 0], f9), (grid[1, 1], f12))
+    for spec, im in panels:
+        a = fig.add_subplot(spec)
         a.imshow(im)
         a.axis("off")
     fig.suptitle(title)

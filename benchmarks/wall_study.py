@@ -321,7 +321,8 @@ def run_variant(name: str, grid: str = DEFAULT_GRID, *, cells=None, t_end: float
 
 
 def _write(path: Path, rec: dict) -> dict:
-    path.write_text(json.dumps(_json_safe(rec), indent=1) + "\n", encoding="utf-8")
+    rec = _json_safe(rec)  # NaN and inf as null, as in the file
+    path.write_text(json.dumps(rec, indent=1) + "\n", encoding="utf-8")
     print(f"wall_study {rec['variant']} {rec['grid']}: {rec['status']}"
           + (f" ({rec['reason']})" if rec.get("reason") else "") + f" -> {path}", flush=True)
     return rec
