@@ -29,7 +29,8 @@ def _num(x, fmt="{:.3g}") -> str:
 
 def _pen(rec) -> str:
     p = rec["penetration_cm"]
-    return " / ".join(", ".join(_num(v, "{:.2g}") for v in p[side].values())
+    return " / ".join(", ".join(v if isinstance(v, str) else _num(v, "{:.2g}")
+                                for v in p[side].values())
                       for side in ("y_lo", "y_hi") if side in p)
 
 

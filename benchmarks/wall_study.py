@@ -238,7 +238,10 @@ def measure(path, window: float | None = None) -> dict:
               if side in ("y_lo", "y_hi") and w.moving and w.speed}
     pen = wall_penetration(mean_abs_vx(run, idx), run.y, run.z, run.size,
                            [f * H for f in HEIGHTS], speeds, x_coords=run.x)
-    out["penetration_cm"] = {side: {f"{f:g}H": 100.0 * lengths[f * H] for f in HEIGHTS}
+    # "inf": the level is not reached before the middle of the box (JSON has no infinity)
+    out["penetration_cm"] = {side: {f"{f:g}H": 100.0 * lengths[f * H]
+                                    if math.isfinite(lengths[f * H]) else "inf"
+                                    for f in HEIGHTS}
                              for side, lengths in pen.items()}
     speed = np.sqrt(np.sum(run.v[idx] ** 2, axis=1)) / run.v0
     bulk = speed[:, 1:-1, 1:-1, 1:]  # cells with no face on a wall (the top layer is free)

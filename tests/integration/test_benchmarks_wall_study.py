@@ -118,6 +118,15 @@ def test_finished_run_is_skipped_and_unavailable_variant_recorded(study, monkeyp
     assert saved["status"] == "not available"
 
 
+def test_figures_of_every_record_with_its_file(study, tmp_path):
+    from benchmarks import _wall_study_report as report
+
+    records = wall_study.load_records(study[0] / "wall_study")
+    paths = report.figures(records, tmp_path)
+    assert sorted(p.name for p in paths) == ["as-written-3x16x5.png", "newtonian-3x16x5.png"]
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
+
+
 def test_newtonian_needs_the_as_written_record(tmp_path):
     with pytest.raises(SystemExit, match="as-written"):
         wall_study.run_variant("newtonian", "5.6mm", cells=CELLS, t_end=T_END,
