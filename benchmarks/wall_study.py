@@ -28,7 +28,8 @@ kg/m^3 with eps0 = its centre eps at t = 0 (the same bulk density), and sound sp
 larger of the powder's acoustic speed sqrt(dP/deps / rho_s) at that eps and the speed at
 which the viscous stress mu v0 / (W/2) changes the density by ``NEWTONIAN_DENSITY_TOL``
 (1 %; with mu of the still bulk, about 2e4 Pa s, that is about 100 m/s, so the fluid stays
-nearly incompressible). Run ``as-written`` first.
+nearly incompressible); its ``run.tolerance`` is ``NEWTONIAN_TOLERANCE`` = 1e-2 (see there).
+Run ``as-written`` first.
 """
 
 from __future__ import annotations
@@ -86,6 +87,10 @@ GDOT_MIN_PRESSURE = 1.0
 #: newtonian_overrides): a fluid as stiff as the powder (c = 3.6 m/s) and as viscous as its
 #: still bulk would be compressed by an order of one where the no-slip walls drag it
 NEWTONIAN_DENSITY_TOL = 0.01
+#: the newtonian variant's run.tolerance (the scene's is 1e-3): on 4 mm cells the adaptive
+#: step's error estimate after the impulsive start of the no-slip walls stays at 1.5e-3 to
+#: 1.8e-3 down to steps of 1e-9 s, so 1e-3 stops the run at t = 0; 1e-2 passes
+NEWTONIAN_TOLERANCE = 1e-2
 
 
 def _friction(deg: float) -> list[str]:
@@ -158,7 +163,8 @@ def newtonian_overrides(base: dict) -> tuple[list[str], dict]:
                        f"{NEWTONIAN_DENSITY_TOL:g} (P = rho_s c^2 (eps/eps0 - 1))"}
     table = (f'material={{kind="newtonian",mu={mu!r},rho_s={m.rho_s!r},eps0={eps0!r},'
              f'sound_speed={c!r}}}')
-    return [table], derived
+    derived["tolerance"] = NEWTONIAN_TOLERANCE
+    return [table, f"run.tolerance={NEWTONIAN_TOLERANCE!r}"], derived
 
 
 def scene_for(overrides, cells, t_end, save_every: float | None = None):

@@ -89,6 +89,7 @@ def test_newtonian_material_comes_from_the_as_written_record(study):
     assert m.kind == "newtonian"
     assert m.mu == pytest.approx(base["viscosity_Pa_s"]["median"], rel=1e-12)
     assert m.eps0 == pytest.approx(base["centre_eps_t0"], rel=1e-12) and m.rho_s == 1400.0
+    assert scene.run.tolerance == wall_study.NEWTONIAN_TOLERANCE
     # the larger of the powder's acoustic speed at eps0, sqrt(dP/deps / rho_s) (by hand from
     # P(eps)), and the speed at which mu v0 / (W/2) changes the density by 1 %
     e, h = m.eps0, 1e-6
