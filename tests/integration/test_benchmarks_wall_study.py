@@ -144,3 +144,19 @@ def test_table_lists_records_and_placeholders(study, capsys):
     for name in wall_study.VARIANTS:
         assert (name, "2mm", "no record yet") in rows
     assert any("--variant friction-25" in ln for ln in lines)
+
+
+def test_table_rows_of_failed_and_unavailable_records_have_every_column():
+    from benchmarks import _wall_study_report as report
+
+    recs = [{"variant": "stick-layer", "grid": "5.6mm", "status": "failed", "wall_time_s": 12.0,
+             "reason": "SimulationUnstable: a | b", "command": "python -m benchmarks x"},
+            {"variant": "friction-15", "grid": "2mm", "status": "not available",
+             "reason": "unknown scene key", "command": "python -m benchmarks y"}]
+    lines = report.table(recs).splitlines()
+    n = len(report.COLUMNS)
+    for ln in lines[2:]:
+        cells = [c for c in ln.replace("\\|", "").strip("|").split("|")]
+        assert len(cells) == n, ln
+    assert sum("no record yet" in ln for ln in lines) == len(wall_study.VARIANTS) - 1
+    assert any("| stick-layer | 5.6mm | failed | 12 |" in ln for ln in lines)
