@@ -14,7 +14,7 @@ overrides fail scene validation (a key this version does not have) is recorded w
 present, into ``docs/figures/wall-study/NAME-GRID.png``.
 
 The record's observables (all over the last wall period T of the run, the stored states
-with T <= t <= 2T for the default two periods; ``measure`` gives the definitions):
+with T < t <= 2T for the default two periods; ``measure`` gives the definitions):
 wall force against the frictional limit (``benchmarks.sensitivity.file_observables``),
 penetration length of v_x per moving wall at z = H/4, H/2, 3H/4
 (:func:`pde_powder.viz.penetration.wall_penetration`), mean and max |v| in the bulk (the
