@@ -69,6 +69,10 @@ def explain(sim) -> str:
         skipped = not terms.axes[SIDES.index(side) // 2]
         lines.append(f"  {side:5s} {wall.kind}{detail}"
                      + ("  (not applied: no face loop along this axis)" if skipped else ""))
+        if getattr(wall, "stick_layer", None):
+            lines.append(f"        stick layer: the first cell layer carries the wall velocity "
+                         f"(imposed after every step{_stick_how(sim)}; its eps still moves); "
+                         "the wall force includes the force that holds it")
     first = "first step" if run.adaptive else "dt"
     lines.append(f"stepper: {sim.stepper.name}, {first} {sim.dt:.4g} s, t_end {run.t_end:g} s "
                  f"({step_estimate(sim)}), backend {run.backend}")
@@ -83,6 +87,13 @@ def explain(sim) -> str:
         lines.append("trackers: none")
     lines.extend(explain_output(sim))
     return "\n".join(lines)
+
+
+def _stick_how(sim) -> str:
+    """How the stepper of ``sim`` treats the stick layers' velocities, for :func:`explain`."""
+    if sim.stepper.name == "semi-implicit":
+        return "; fixed unknowns (Dirichlet rows) of the implicit solve"
+    return "; the rate of their velocity is the wall acceleration"
 
 
 def explain_output(sim) -> list[str]:

@@ -108,6 +108,8 @@ class Simulation:
             self.grid = make_grid(scene)
             self.pde = PowderFlowPDE.from_scene(scene, rate=rate)
             self.state0 = initial_state(scene, self.grid)
+            # stick layers start at their walls' velocity (a resumed state has it already)
+            self.pde.impose_stick_layers(self.state0.data, 0.0, self.grid)
         except ValueError as err:
             raise SceneError(str(err)) from err
         self.t_start = 0.0  # s

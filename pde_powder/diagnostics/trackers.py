@@ -134,7 +134,9 @@ class SolverStatsTracker(DiagnosticTracker):
 
 
 class WallForceTracker(DiagnosticTracker):
-    """Force (N) that the material exerts on each non-periodic side."""
+    """Force (N) that the material exerts on each non-periodic side: the momentum flux
+    through its faces, minus the constraint force on its stick layer if it has one (the
+    force the wall spends holding the layer at its velocity)."""
 
     name = "wall_force"
     quantity = "wall force"
@@ -143,6 +145,9 @@ class WallForceTracker(DiagnosticTracker):
     def measure(self, field, t):
         fluxes = self.model.face_fluxes(field, t)
         forces = wall_forces(fluxes, field.grid.discretization, field.grid.periodic)
+        layers = getattr(self.model, "stick_layer_forces", None)
+        for side, f in (layers(field, t) if layers is not None else {}).items():
+            forces[side] = forces[side] - f
         return {side: f.tolist() for side, f in forces.items()}
 
 

@@ -29,6 +29,7 @@ from ..boundaries import bc_data_for_wall
 from ..boundaries.walls import PowderWallBC
 from ..physics import fv_kernel as K
 from ..physics import materials, wall_rules
+from ..physics import stick_layer as S
 from ..physics.rate_variants import RateTerms, specialised_rate
 from ..physics.rheology import dpressure_deps_np, frictional_viscosities_np
 
@@ -88,13 +89,18 @@ class PowderFlowPDE(PDEBase):
             initial state (the scene knows; a component also undriven by walls and
             gravity along a one-cell periodic axis then stays zero and is not evolved)
         specialise (bool): compile only the terms the PDE needs (False: full kernel)
+        stick_layers (6 bools, sides x_lo ... z_hi): sides whose first cell layer carries
+            the wall velocity (:mod:`pde_powder.physics.stick_layer`): its rate of v is the
+            wall acceleration and the post-step hook (:meth:`make_post_step_hook`) sets it
+            to the wall velocity after every step
     """
 
     explicit_time_dependence = True
 
     def __init__(self, material, walls: dict[str, Any], gravity=(0.0, 0.0, -9.81), *,
                  rate: str = "numba", inertia: bool = True, incompressible: bool = False,
-                 zero_velocity=(False, False, False), specialise: bool = True):
+                 zero_velocity=(False, False, False), specialise: bool = True,
+                 stick_layers=(False,) * 6):
         super().__init__()
         self.material = material
         self.walls = dict(walls)
@@ -107,6 +113,11 @@ class PowderFlowPDE(PDEBase):
         self.incompressible = bool(incompressible)
         self.zero_velocity = tuple(bool(z) for z in zero_velocity)
         self.specialise = bool(specialise)
+        self.stick_layers = tuple(bool(x) for x in stick_layers)
+        if len(self.stick_layers) != 6:
+            raise ValueError(f"stick_layers needs 6 entries ({', '.join(SIDES)})")
+        #: the solver whose steps the post-step hook follows (:meth:`bind_solver`)
+        self.solver = None
         self._codes_cache: dict[Any, tuple] = {}
         self._rate_cache: dict[Any, Any] = {}
 
@@ -117,7 +128,9 @@ class PowderFlowPDE(PDEBase):
         model = scene.model
         opts = {"inertia": model.inertia, "incompressible": model.incompressible,
                 "specialise": model.specialise,
-                "zero_velocity": tuple(v == 0.0 for v in scene.initial.velocity)}
+                "zero_velocity": tuple(v == 0.0 for v in scene.initial.velocity),
+                "stick_layers": tuple(bool(getattr(getattr(scene.walls, side), "stick_layer",
+                                                   None)) for side in SIDES)}
         opts.update(kwargs)
         return cls(scene.material, walls, scene.gravity, **opts)
 
@@ -220,6 +233,10 @@ class PowderFlowPDE(PDEBase):
         else:
             data = K.evolution_rate_np(state.data, float(t), *args, advection=self.inertia,
                                        continuity=not self.incompressible)
+        layers = self.stick_arrays(state.grid)
+        if layers is not None:
+            impose = S.impose_rate if self.rate == "numba" else S.impose_rate_np
+            impose(data, *layers, float(t))
         out = state.copy()
         out.data[...] = data
         return out
@@ -228,12 +245,93 @@ class PowderFlowPDE(PDEBase):
         """Compiled rhs(state_data, t) for py-pde's numba backend."""
         dx, gravity, mat, kind, par = self.kernel_args(state.grid)
         rate = self.compiled_rate(state.grid)
+        layers = self.stick_arrays(state.grid)
+        if layers is None:
+            @numba.njit
+            def rhs(state_data, t):
+                return rate(state_data, t, dx, gravity, mat, kind, par)
+
+            return rhs
+        cells, spar = layers
+        impose = S.impose_rate
 
         @numba.njit
-        def rhs(state_data, t):
-            return rate(state_data, t, dx, gravity, mat, kind, par)
+        def rhs_layers(state_data, t):
+            return impose(rate(state_data, t, dx, gravity, mat, kind, par), cells, spar, t)
 
-        return rhs
+        return rhs_layers
+
+    # ------------------------------------------------------------------
+    def stick_arrays(self, grid: CartesianGrid):
+        """(cells, spar) of the stick layers on ``grid`` (:mod:`~pde_powder.physics.
+        stick_layer`), or None when no side has one; ValueError naming the key when a layer
+        is on a side that is not a wall or the grid is too thin for it."""
+        if not any(self.stick_layers):
+            return None
+        key = ("stick", grid.shape, tuple(grid.axes_bounds), tuple(grid.periodic))
+        if key not in self._codes_cache:
+            dx, kind, par = self.kernel_codes(grid)
+            names = tuple(f"walls.{s}.stick_layer" for s in SIDES)
+            for side in range(6):
+                if self.stick_layers[side] and kind[side] != wall_rules.BC_WALL:
+                    raise ValueError(f"{names[side]}: a stick layer needs a wall (moving or "
+                                     f"no_slip), side code {kind[side]} is "
+                                     f"{wall_rules.allowed_codes()[int(kind[side])]!r}")
+            cells = S.layer_cells(grid.shape, self.stick_layers, names)
+            self._codes_cache[key] = (cells, S.pack_layers(self.stick_layers, par))
+        return self._codes_cache[key]
+
+    def impose_stick_layers(self, data: np.ndarray, t: float, grid: CartesianGrid) -> None:
+        """Set the stick layers' velocities in ``data`` (4, nx, ny, nz) to their walls'
+        velocity just after ``t`` (s), in place (nothing without layers)."""
+        layers = self.stick_arrays(grid)
+        if layers is not None:
+            S.impose_velocity_np(data, *layers, float(t))
+
+    def bind_solver(self, solver) -> None:
+        """Tell the PDE which solver steps it: py-pde's fixed-step loops call the post-step
+        hook with the time at the start of the step, its adaptive ones (and ours) with the
+        time at the end; the hook reads which from the solver when it is made."""
+        self.solver = solver
+
+    def make_post_step_hook(self, state: FieldCollection, backend="numpy"):
+        """py-pde post-step hook: after every step the stick layers carry their walls'
+        velocity just after the step's end (so a square-wave switch on a step's end takes
+        effect from the next step on). Raises NotImplementedError without stick layers
+        (py-pde then uses no hook) and RuntimeError when no solver is bound
+        (:meth:`bind_solver`; :func:`pde_powder.stepping.make_solver` binds it)."""
+        layers = self.stick_arrays(state.grid)
+        if layers is None:
+            raise NotImplementedError("no stick layers: no post-step hook")
+        if self.solver is None:
+            raise RuntimeError(
+                "PowderFlowPDE with stick layers: make the solver with "
+                "pde_powder.stepping.make_solver (or call pde.bind_solver(solver)) so that "
+                "the post-step hook knows when a step ends")
+        adaptive = bool(getattr(self.solver, "adaptive", False))
+        offset = 0.0 if adaptive else float(self.solver.info["dt"])
+        cells, spar = layers
+        impose = S.impose_velocity  # compiled: py-pde's numba backend jit-compiles the hook
+
+        def hook(state_data, t, post_step_data):
+            impose(state_data, cells, spar, t + offset)
+            return state_data, post_step_data
+
+        return hook, 0.0
+
+    def stick_layer_forces(self, state: FieldCollection, t: float = 0.0) -> dict[str, np.ndarray]:
+        """Constraint force (N, 3) on the stick layer of each side that has one: the force
+        the wall applies to hold it (:func:`~pde_powder.physics.stick_layer.
+        constraint_forces`, with the unconstrained rate of the numpy twin)."""
+        layers = self.stick_arrays(state.grid)
+        if layers is None:
+            return {}
+        free = K.evolution_rate_np(state.data, float(t), *self.kernel_args(state.grid),
+                                   advection=self.inertia, continuity=not self.incompressible)
+        volume = float(np.prod(state.grid.discretization))
+        forces = S.constraint_forces_np(state.data[0], free, *layers, float(t),
+                                        self.material.rho_s, volume)
+        return {SIDES[s]: forces[s] for s in range(6) if self.stick_layers[s]}
 
     # ------------------------------------------------------------------
     def face_fluxes(self, state: FieldCollection, t: float = 0.0):

@@ -92,3 +92,48 @@ def waveform_value_np(code: int, t, period: float, phase: float):
     if code == 3:
         return np.cos(2 * np.pi * tau / period)
     raise ValueError(f"unknown waveform code {code}; known: {WAVEFORM_CODES}")
+
+
+@numba.njit(inline="always", cache=True)
+def waveform_after(code, t, period, phase):
+    """s just after ``t`` (dimensionless): :func:`waveform_value`, except at a square-wave
+    switch, where it is the value of the half period that starts there (what a stick
+    layer carries into the next step; at t = 0 the two agree)."""
+    s = waveform_value(code, t, period, phase)
+    if code == 1 and s == 0.0:
+        return _signal(code, t + 4.0 * SWITCH_TOL * period, period, phase)
+    return s
+
+
+def waveform_after_np(code: int, t, period: float, phase: float):
+    """Numpy twin of :func:`waveform_after`; ``t`` may be an array (s)."""
+    s = waveform_value_np(code, t, period, phase)
+    if code != 1:
+        return s
+    return np.where(s == 0.0, waveform_value_np(code, np.asarray(t) + 4.0 * SWITCH_TOL * period,
+                                                period, phase), s)
+
+
+@numba.njit(inline="always", cache=True)
+def waveform_rate(code, t, period, phase):
+    """ds/dt (1/s) of the waveform ``code`` at ``t`` (s): 0 for constant and square (the
+    jumps of a square wave are instants, applied by the caller at a switch),
+    (2 pi/period) cos and -(2 pi/period) sin for sine and cosine."""
+    if code == 2:
+        return 2.0 * math.pi / period * math.cos(2.0 * math.pi * (t - phase) / period)
+    if code == 3:
+        return -2.0 * math.pi / period * math.sin(2.0 * math.pi * (t - phase) / period)
+    return 0.0
+
+
+def waveform_rate_np(code: int, t, period: float, phase: float):
+    """Numpy twin of :func:`waveform_rate`; ``t`` may be an array (s)."""
+    t = np.asarray(t, dtype=float)
+    w = 2 * np.pi / period
+    if code == 2:
+        return w * np.cos(w * (t - phase))
+    if code == 3:
+        return -w * np.sin(w * (t - phase))
+    if code in (0, 1):
+        return np.zeros_like(t)
+    raise ValueError(f"unknown waveform code {code}; known: {WAVEFORM_CODES}")

@@ -161,7 +161,8 @@ class Wall:
     walls only: speed (m/s, any sign), direction (unit vector tangential to
     the wall), waveform ("square" | "sine" | "cosine" | "constant"), period
     (s; None for a constant waveform) and phase (s). Non-moving walls keep
-    these fields None.
+    these fields None. stick_layer: True on a moving or no_slip wall whose first
+    cell layer carries the wall velocity (physics/stick_layer.py); None = no layer.
     """
 
     kind: str = "no_slip"
@@ -170,6 +171,7 @@ class Wall:
     waveform: str | None = None
     period: float | None = None
     phase: float | None = None
+    stick_layer: bool | None = None
 
     @property
     def moving(self) -> bool:

@@ -154,13 +154,14 @@ def _wall(side: str, value: Any) -> Wall:
     t = _table(prefix, value, WALL_KEYS)
     kind = _choice(f"{prefix}.kind", _required(t, prefix, "kind", f" ({', '.join(map(repr, WALL_KINDS))})"),
                    WALL_KINDS)
+    stick = _stick_layer(prefix, kind, t)
     if kind != "moving":
-        extra = [k for k in t if k != "kind"]
+        extra = [k for k in t if k not in ("kind", "stick_layer")]
         if extra:
             raise SceneError(f"{prefix}.{extra[0]} is only allowed on kind 'moving' walls, "
                              f"but {prefix}.kind = {kind!r}; allowed keys in [{prefix}] for kind "
-                             f"{kind!r}: kind")
-        return Wall(kind=kind)
+                             f"{kind!r}: kind{', stick_layer' if kind == 'no_slip' else ''}")
+        return Wall(kind=kind, stick_layer=stick)
     speed = _finite(f"{prefix}.speed", _required(t, prefix, "speed", " (m/s) for a moving wall"), "m/s")
     direction = _vec3(f"{prefix}.direction", t.get("direction", (1.0, 0.0, 0.0)), "finite numbers")
     norm = math.sqrt(sum(c * c for c in direction))
@@ -178,7 +179,23 @@ def _wall(side: str, value: Any) -> Wall:
         period = _positive(f"{prefix}.period", _required(t, prefix, "period", why), "s")
     phase = _finite(f"{prefix}.phase", t.get("phase", 0.0), "s")
     return Wall(kind=kind, speed=speed, direction=direction, waveform=waveform,
-                period=period, phase=phase)
+                period=period, phase=phase, stick_layer=stick)
+
+
+def _stick_layer(prefix: str, kind: str, t: dict) -> bool | None:
+    """walls.SIDE.stick_layer: a boolean on moving and no_slip walls (True, or None for
+    false/absent), not with a wall friction angle."""
+    if "stick_layer" not in t:
+        return None
+    key = f"{prefix}.stick_layer"
+    if kind not in ("moving", "no_slip"):
+        raise SceneError(f"{key} is only allowed on kind 'moving' and 'no_slip' walls, but "
+                         f"{prefix}.kind = {kind!r}")
+    if _bool(key, t["stick_layer"]) and t.get("friction_deg") is not None:
+        raise SceneError(f"{key} = true and {prefix}.friction_deg cannot be combined: a stick "
+                         "layer holds the cells next to the wall at the wall velocity, so the "
+                         "wall face cannot slip; drop one of the two")
+    return True if t["stick_layer"] else None
 
 
 def _walls(value: Any) -> Walls:

@@ -17,6 +17,7 @@ from pde.solvers.base import ConvergenceError
 from scipy.sparse.linalg import LinearOperator, gmres
 
 from ..physics import fv_kernel as K
+from ..physics import stick_layer as S
 from ..physics import viscous_ops as V
 from ..physics.pressure_ops import PressureOperators
 from . import krylov
@@ -146,6 +147,7 @@ class ViscousStep:
         self.backoff = AutoBackoff(stats, newton, newton and opts.nonlinear == "auto")
         self.age = 0  # sub-steps since the last preconditioner setup
         self.warned = False
+        self.layers = StickRows(pde, grid)
         stats.update(
             steps=0, picard_last=0, picard_max=0, picard_total=0, gmres_total=0,
             picard_change=0.0, newton_steps=0,
@@ -201,6 +203,8 @@ class ViscousStep:
         t1 = t + 0.5 * dt
         rhs0, grad_div, extra = self._explicit_part(state_data, t, dt, scale)
         x = v0.copy() if rate_guess is None else v0 + dt * rate_guess
+        layers = self.layers.at(eps0, t1)
+        layers.fix(x)
         trial[0] = eps0
         change = np.inf
         last_count = 0
@@ -225,6 +229,7 @@ class ViscousStep:
             # arrays: fresh ones would be paged in on every iteration
             b = rhs0 + scale * V.viscous_force_into(self.zeros, t1, dx, kind, par, *faces,
                                                     *self.work)
+            layers.fix_rhs(b)
             # Jacobi and SGS are set up for every iterate (cheap); AMG's setup is reused
             # across iterates and steps until a solve needs more than rebuild_iters
             # iterations or it is reuse_steps steps old: a stale hierarchy is still a
@@ -233,14 +238,15 @@ class ViscousStep:
                     or not precond.setups or (it == 1 and self.age >= opts.reuse_steps)):
                 precond.update(eps0, faces, scale, extra)
                 self.age = 0
-            matvec = self._operator(eps0, scale, t1, grad_div)
+            matvec = layers.operator(self._operator(eps0, scale, t1, grad_div))
+            psolve = layers.preconditioner(precond.apply)
             count = [0]
 
             def callback(_):
                 count[0] += 1
 
             if use_newton:
-                sol, info = self._newton_solve(matvec, x, b, picard_count, callback)
+                sol, info = self._newton_solve(matvec, psolve, x, b, picard_count, callback)
                 stats["newton_steps"] += 1
                 if info != 0:  # too hard a system here: a Picard iteration instead
                     stats["gmres_total"] += count[0]
@@ -250,13 +256,14 @@ class ViscousStep:
                     continue
                 sol = x.ravel() + sol
             elif opts.krylov == "numba":
-                sol, info = krylov.gmres(matvec, precond.apply, b.ravel(), x.ravel(),
+                sol, info = krylov.gmres(matvec, psolve, b.ravel(), x.ravel(),
                                          rtol=self.rtol, restart=opts.gmres_restart,
                                          maxiter=200, callback=callback, work=self.krylov_basis)
             else:
                 A = LinearOperator((n, n), matvec=matvec, dtype=float)
                 sol, info = gmres(A, b.ravel(), x0=x.ravel(), rtol=self.rtol, atol=0.0,
-                                  restart=opts.gmres_restart, maxiter=200, M=precond.operator(),
+                                  restart=opts.gmres_restart, maxiter=200,
+                                  M=LinearOperator((n, n), matvec=psolve, dtype=float),
                                   callback=callback, callback_type="pr_norm")
             last_count = count[0]
             if not use_newton:
@@ -267,6 +274,7 @@ class ViscousStep:
                     "reduce run.dt")
             stats["gmres_total"] += last_count
             g_x = sol.reshape(x.shape)  # the Picard map G(x)
+            layers.fix(g_x)  # exact, not to the GMRES tolerance
             resid = g_x - x
             change = float(np.abs(resid).max()) / max(float(np.abs(g_x).max()), 1e-30)
             if not math.isfinite(change):
@@ -343,7 +351,7 @@ class ViscousStep:
 
         return matvec
 
-    def _newton_solve(self, matvec, x, b, picard_count, callback):
+    def _newton_solve(self, matvec, psolve, x, b, picard_count, callback):
         """The Newton correction d of ``J d = -F(x)``, ``F(x) = A(mu(x)) x - b(mu(x))``,
         within its GMRES budget: (d, info)."""
         opts, rtol = self.opts, self.rtol
@@ -354,7 +362,7 @@ class ViscousStep:
         eta = min(0.5, rtol * float(np.linalg.norm(b)) / max(r_norm, 1e-300))
         eta = max(eta, rtol)
         budget = max(opts.newton_gmres_min, opts.newton_gmres * picard_count)
-        return krylov.gmres(lambda y: matvec(y, True), self.precond.apply, -r, np.zeros(self.n),
+        return krylov.gmres(lambda y: matvec(y, True), psolve, -r, np.zeros(self.n),
                             rtol=eta, restart=opts.gmres_restart,
                             maxiter=-(-budget // opts.gmres_restart), callback=callback,
                             work=self.krylov_basis)
@@ -373,6 +381,7 @@ class ViscousStep:
                                   self.par)[0]
         state_data[0] = eps0 + dt * r_mass
         state_data[1:] = v
+        self.layers.impose(state_data, t + dt)  # the walls just after the step's end
         stats["picard_last"] = it
         stats["picard_max"] = max(stats["picard_max"], it)
         stats["picard_total"] += it
@@ -380,3 +389,77 @@ class ViscousStep:
         stats["precond_setups"] = self.precond.setups
         if it > 0 and change < opts.picard_tol or self.newtonian:
             stats["history"].append((t, dt, it, stats["gmres_total"] - gmres_start))
+
+
+class StickRows:
+    """The stick layers of a step's linear systems: Dirichlet rows.
+
+    A layer cell's velocity is a fixed unknown: its row of the operator (Picard's and
+    Newton's tangent) becomes ``eps x = eps w`` with ``w`` the wall velocity at mid-step
+    (the time the ghost rules use), its right-hand side ``eps w``, the preconditioner
+    returns ``r / eps`` there (exact for those rows; the sweeps of SGS and AMG still read
+    the rows as assembled, a small loss of preconditioner quality confined to one layer),
+    and the iterates carry ``w`` exactly. The columns stay: the neighbours see the layer
+    as the fixed value it is. After the step the layer carries the wall velocity just
+    after the step's end. Without layers every method returns its argument unchanged.
+    """
+
+    def __init__(self, pde, grid):
+        arrays = pde.stick_arrays(grid) if hasattr(pde, "stick_arrays") else None
+        self.arrays = arrays
+        if arrays is None:
+            return
+        cells = arrays[0]
+        n_cells = int(np.prod(grid.shape))
+        flat = np.ravel_multi_index(tuple(cells[:, :3].T), grid.shape)
+        self.cell_flat = flat
+        self.idx = np.concatenate([c * n_cells + flat for c in range(3)])  # (3M,)
+        self.w = self.d = None
+
+    def at(self, eps0, t1) -> "StickRows":
+        """Set the rows' values for a step whose walls are taken at ``t1`` (s)."""
+        if self.arrays is not None:
+            self.w = S.layer_values_np(*self.arrays, t1).ravel()
+            self.d = np.tile(eps0.ravel()[self.cell_flat], 3)
+        return self
+
+    def fix(self, v3) -> None:
+        """Put the wall velocities into the layer cells of ``v3`` (3, nx, ny, nz)."""
+        if self.arrays is not None:
+            v3.reshape(-1)[self.idx] = self.w
+
+    def fix_rhs(self, b) -> None:
+        """The layer rows of the right-hand side ``b`` (3, nx, ny, nz): ``eps w``."""
+        if self.arrays is not None:
+            b.reshape(-1)[self.idx] = self.d * self.w
+
+    def operator(self, matvec):
+        """``matvec(y, tangent=False)`` with the layer rows replaced by ``eps y``."""
+        if self.arrays is None:
+            return matvec
+        idx, d = self.idx, self.d
+
+        def fixed(y, tangent=False):
+            out = matvec(y, tangent)
+            out[idx] = d * y[idx]
+            return out
+
+        return fixed
+
+    def preconditioner(self, apply):
+        """``apply(r)`` with the layer rows solved exactly (``r / eps``)."""
+        if self.arrays is None:
+            return apply
+        idx, d = self.idx, self.d
+
+        def fixed(r):
+            z = apply(r)
+            z[idx] = r[idx] / d
+            return z
+
+        return fixed
+
+    def impose(self, state_data, t) -> None:
+        """Layer velocities of ``state_data`` at their walls' velocity just after ``t``."""
+        if self.arrays is not None:
+            S.impose_velocity(state_data, *self.arrays, float(t))

@@ -85,4 +85,7 @@ def make_solver(spec: StepperSpec, pde, *, backend: str, adaptive: bool, toleran
         kwargs.update(adaptive=adaptive, tolerance=tolerance)
     if spec.name == "semi-implicit":
         kwargs.update(options)
-    return cls(pde, **kwargs)
+    solver = cls(pde, **kwargs)
+    if hasattr(pde, "bind_solver"):  # the stick layers' post-step hook reads the solver
+        pde.bind_solver(solver)
+    return solver
