@@ -277,8 +277,10 @@ class PowderFlowPDE(PDEBase):
                     raise ValueError(f"{names[side]}: a stick layer needs a wall (moving or "
                                      f"no_slip), side code {kind[side]} is "
                                      f"{wall_rules.allowed_codes()[int(kind[side])]!r}")
-            cells = S.layer_cells(grid.shape, self.stick_layers, names)
-            self._codes_cache[key] = (cells, S.pack_layers(self.stick_layers, par))
+            spar = S.pack_layers(self.stick_layers, par)
+            walled = tuple(bool(k != wall_rules.BC_PERIODIC) for k in kind)
+            cells = S.layer_cells(grid.shape, self.stick_layers, spar, walled, names)
+            self._codes_cache[key] = (cells, spar)
         return self._codes_cache[key]
 
     def impose_stick_layers(self, data: np.ndarray, t: float, grid: CartesianGrid) -> None:

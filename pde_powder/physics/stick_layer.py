@@ -18,8 +18,10 @@ Arrays (packed once per grid by the model layer, :func:`layer_cells` and
 :func:`pack_layers`):
 
 - ``cells`` (M, 4) int64: i, j, k of every layer cell and the side (0..5 for x-, x+,
-  y-, y+, z-, z+) that owns it. A cell next to two sides with layers (an edge of the
-  box) is owned by the later side in that order and listed once;
+  y-, y+, z-, z+) that owns it, each cell once. Where a moving wall's layer meets a side
+  across whose normal the wall moves, the cells on that edge are not in its layer
+  (:func:`layer_cells` says why); an edge cell that two layers may take is owned by the
+  later side in that order;
 - ``spar`` (6, 7) float: the wall speed (m/s), direction (3), waveform code, period (s)
   and phase (s) of each side, the layout of ``bc_par`` (:mod:`.wall_rules`), copied
   from it so that the ghost rules and the layers read one wall velocity.
@@ -39,11 +41,25 @@ SPAR_SIZE = 7
 """int: length of ``spar[side]`` (speed, direction (3), waveform code, period, phase)"""
 
 
-def layer_cells(shape, on, names=("x-", "x+", "y-", "y+", "z-", "z+")) -> np.ndarray:
+def layer_cells(shape, on, spar=None, walled=(True,) * 6,
+                names=("x-", "x+", "y-", "y+", "z-", "z+")) -> np.ndarray:
     """(M, 4) int64 ``cells`` of the sides flagged in ``on`` (6 bools) on a grid of
-    ``shape`` cells; ValueError when the layers of the two sides of an axis would take
-    every cell of it (nothing left to solve) or an axis with a layer has one cell."""
+    ``shape`` cells.
+
+    A cell of a side's layer that also touches another impermeable side (``walled``: wall
+    or free surface, not periodic) across whose normal that side's wall moves
+    (``spar[side, 1 + b] != 0`` for the other side's axis b, with a nonzero speed) is left
+    out of that layer: imposing the wall velocity there would carry mass into the other
+    side, which no cell can take, and the cell would fill without bound (the corners of
+    a moving wall against a static end wall). Such a cell belongs to the other side's
+    layer if it has one, else it is solved. Of two layers that both may take a cell (an
+    edge of the box), the later side in the order x-, x+, y-, y+, z-, z+ owns it.
+
+    ValueError when the layers of the two sides of an axis would take every cell of it
+    (nothing left to solve) or an axis with a layer has one cell.
+    """
     shape = tuple(int(n) for n in shape)
+    spar = np.zeros((6, SPAR_SIZE)) if spar is None else np.asarray(spar, dtype=float)
     owner = np.full(shape, -1, dtype=np.int64)
     for side in range(6):
         if not on[side]:
@@ -56,9 +72,19 @@ def layer_cells(shape, on, names=("x-", "x+", "y-", "y+", "z-", "z+")) -> np.nda
                 f"{names[side]}: a stick layer needs at least {3 if both else 2} cells along "
                 f"{'xyz'[axis]} (stick layers on {'both sides' if both else 'one side'}), "
                 f"the grid has {n}")
+        take = np.zeros(shape, dtype=bool)
         idx = [slice(None)] * 3
         idx[axis] = n - 1 if upper else 0
-        owner[tuple(idx)] = side
+        take[tuple(idx)] = True
+        for b in range(3):
+            if b == axis or spar[side, 0] == 0.0 or spar[side, 1 + b] == 0.0:
+                continue
+            for up_b in (False, True):
+                if walled[2 * b + int(up_b)]:
+                    edge = [slice(None)] * 3
+                    edge[b] = shape[b] - 1 if up_b else 0
+                    take[tuple(edge)] = False
+        owner[take] = side
     ijk = np.argwhere(owner >= 0)
     return np.column_stack([ijk, owner[owner >= 0]]).astype(np.int64).reshape(-1, 4)
 

@@ -206,6 +206,8 @@ def gmres(matvec, psolve, b, x0, *, rtol=1e-5, restart=20, maxiter=None, callbac
     for _ in range(maxiter):
         z = np.ascontiguousarray(psolve(r), dtype=float)
         tmp = math.sqrt(nrm2(z))
+        if tmp == 0.0:  # x solves the system exactly (a steady state's extrapolated guess)
+            return x, 0
         scopy(z, 1.0 / tmp, basis[0])
         s_vec = np.zeros(restart + 1)
         s_vec[0] = tmp

@@ -380,8 +380,10 @@ class ViscousStep:
         r_mass = K.evolution_rate(trial, t1, self.dx, self.g, self.mat_exp, self.kind,
                                   self.par)[0]
         state_data[0] = eps0 + dt * r_mass
+        # the layers carry w at mid-step (in v); the post-step hook, called once the step
+        # is accepted, moves them to the walls just after its end, so that a square-wave
+        # switch there is no jump inside the step for the error estimate to see
         state_data[1:] = v
-        self.layers.impose(state_data, t + dt)  # the walls just after the step's end
         stats["picard_last"] = it
         stats["picard_max"] = max(stats["picard_max"], it)
         stats["picard_total"] += it
@@ -400,8 +402,9 @@ class StickRows:
     returns ``r / eps`` there (exact for those rows; the sweeps of SGS and AMG still read
     the rows as assembled, a small loss of preconditioner quality confined to one layer),
     and the iterates carry ``w`` exactly. The columns stay: the neighbours see the layer
-    as the fixed value it is. After the step the layer carries the wall velocity just
-    after the step's end. Without layers every method returns its argument unchanged.
+    as the fixed value it is. The step ends with the layer at ``w``; the PDE's post-step
+    hook then sets the wall velocity just after the step's end. Without layers every
+    method returns its argument unchanged.
     """
 
     def __init__(self, pde, grid):
@@ -458,8 +461,3 @@ class StickRows:
             return z
 
         return fixed
-
-    def impose(self, state_data, t) -> None:
-        """Layer velocities of ``state_data`` at their walls' velocity just after ``t``."""
-        if self.arrays is not None:
-            S.impose_velocity(state_data, *self.arrays, float(t))

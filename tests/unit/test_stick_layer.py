@@ -46,6 +46,31 @@ def test_layer_cells_one_per_cell_later_side_owns_an_edge():
     assert expected[(0, 0, 0)] == 4  # x_lo, y_lo and z_lo meet: z_lo is the last
 
 
+def test_layer_cells_leave_out_the_cells_a_moving_layer_would_push_into_a_wall():
+    """y_lo moves along x, y_hi along z, z_lo along (0.6, 0.8, 0), x_lo is at rest: a
+    moving side's layer drops the cells at the ends of the axes its wall moves along (all
+    sides are walls or the free surface here); the last eligible side owns a cell."""
+    bc_kind, bc_par, _, spar = _layers()
+    cells = S.layer_cells(SHAPE, ON, spar, walled=(True,) * 6)
+    expected = {}
+    for idx in np.ndindex(SHAPE):
+        for side in range(6):
+            axis, upper = divmod(side, 2)
+            if not ON[side] or idx[axis] != (SHAPE[axis] - 1 if upper else 0):
+                continue
+            moves = [b for b in range(3) if b != axis and bc_par[side, 0] != 0
+                     and bc_par[side, 1 + b] != 0]
+            if all(0 < idx[b] < SHAPE[b] - 1 for b in moves):
+                expected[idx] = side
+    got = {tuple(c[:3]): int(c[3]) for c in cells}
+    assert got == expected
+    assert (0, 0, 2) in got and got[(0, 0, 2)] == 0  # x_lo (at rest) keeps its edge with y_lo
+    assert (1, 0, 2) in got and got[(1, 0, 2)] == 2
+    assert (3, 0, 2) not in got  # y_lo would push it into x_hi, which has no layer
+    periodic_x = S.layer_cells(SHAPE, ON, spar, walled=(False, False) + (True,) * 4)
+    assert (3, 0, 2) in {tuple(c[:3]) for c in periodic_x}
+
+
 def test_layer_cells_refuse_a_grid_without_interior():
     with pytest.raises(ValueError, match="y_lo.stick_layer.*at least 3 cells"):
         S.layer_cells((3, 2, 3), (False, False, True, True, False, False),
@@ -188,3 +213,27 @@ def test_scene_key_refused_with_wall_friction():
     with pytest.raises(SceneError, match="walls.y_lo.stick_layer = true and "
                                          "walls.y_lo.friction_deg"):
         scene_from_dict(_paper_box(y_lo={"stick_layer": True, "friction_deg": 20.0}))
+
+
+def test_simulation_refuses_a_layer_the_grid_cannot_hold_before_compiling():
+    from pde_powder.scene import load_scene
+    from pde_powder.simulation import Simulation
+
+    scene = load_scene("plates", ["grid.cells=[1,2,1]", "walls.y_lo.stick_layer=true",
+                                  "walls.y_hi.stick_layer=true"])
+    with pytest.raises(SceneError, match="walls.y_lo.stick_layer: a stick layer needs at "
+                                         "least 3 cells along y"):
+        Simulation(scene, progress=False)
+
+
+def test_initial_state_carries_the_wall_velocity_in_the_layers():
+    from pde_powder.scene import load_scene
+    from pde_powder.simulation import Simulation
+
+    scene = load_scene("paper-box", ["grid.cells=[4,6,5]", "walls.y_hi.stick_layer=true"])
+    sim = Simulation(scene, progress=False)
+    v = sim.state0.data[1:]
+    np.testing.assert_array_equal(v[:, 1:3, -1, :], np.broadcast_to(
+        np.array(scene.walls.y_hi.velocity(0.0))[:, None, None], (3, 2, 5)))
+    np.testing.assert_array_equal(v[:, [0, 3], :, :], 0.0)  # against the end walls: solved
+    assert "stick layer" in sim.explain()
