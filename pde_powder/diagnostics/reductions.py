@@ -12,16 +12,19 @@ def max_speed(v: np.ndarray) -> float:
     return float(np.sqrt(np.max(np.sum(v**2, axis=0))))
 
 
-def wall_forces(fluxes, dx, periodic) -> dict[str, np.ndarray]:
+def wall_forces(fluxes, dx, periodic, layer_forces=None) -> dict[str, np.ndarray]:
     """Force (N, 3 components) that the material exerts on each non-periodic side.
 
     The momentum flux through a boundary face is T . n (with T = -sigma); on an
-    upper side the outward normal is +e_a, on a lower side -e_a.
+    upper side the outward normal is +e_a, on a lower side -e_a. A side with a stick layer
+    also carries the reaction of the force that holds the layer: minus its constraint force.
 
     Args:
         fluxes: (fx, fy, fz) face flux arrays of the scheme (components 1..3 in Pa)
         dx: cell sizes (m)
         periodic: three bools
+        layer_forces: side name -> constraint force (N, 3) on that side's stick layer
+            (``PowderFlowPDE.stick_layer_forces``); None: no layers
     """
     out = {}
     for a, f in enumerate(fluxes):
@@ -31,6 +34,8 @@ def wall_forces(fluxes, dx, periodic) -> dict[str, np.ndarray]:
         view = np.moveaxis(f[1:], 1 + a, 1)
         out[SIDE_NAMES[2 * a]] = -area * view[:, 0].reshape(3, -1).sum(axis=1)
         out[SIDE_NAMES[2 * a + 1]] = area * view[:, -1].reshape(3, -1).sum(axis=1)
+    for side, force in (layer_forces or {}).items():
+        out[side] = out[side] - np.asarray(force)
     return out
 
 

@@ -144,10 +144,9 @@ class WallForceTracker(DiagnosticTracker):
 
     def measure(self, field, t):
         fluxes = self.model.face_fluxes(field, t)
-        forces = wall_forces(fluxes, field.grid.discretization, field.grid.periodic)
         layers = getattr(self.model, "stick_layer_forces", None)
-        for side, f in (layers(field, t) if layers is not None else {}).items():
-            forces[side] = forces[side] - f
+        forces = wall_forces(fluxes, field.grid.discretization, field.grid.periodic,
+                             layers(field, t) if layers is not None else None)
         return {side: f.tolist() for side, f in forces.items()}
 
 
