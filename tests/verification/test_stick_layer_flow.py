@@ -38,8 +38,9 @@ STEPPERS = [
     pytest.param(["run.stepper='runge-kutta'"], id="runge-kutta"),
     pytest.param(["run.stepper='euler'", "run.adaptive=true", "run.tolerance=1e-4"],
                  id="euler-adaptive"),
+    # py-pde jit-compiles the whole stepper (not cached): about a minute
     pytest.param(["run.stepper='adams-bashforth'", "run.backend='numba'"],
-                 id="adams-bashforth-numba"),
+                 id="adams-bashforth-numba", marks=pytest.mark.slow),
     pytest.param(["run.stepper='semi-implicit'", "run.dt=0.005"], id="semi-implicit"),
     pytest.param(["run.stepper='semi-implicit'", "run.adaptive=true", "run.tolerance=1e-3"],
                  id="semi-implicit-adaptive"),
