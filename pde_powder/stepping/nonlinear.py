@@ -22,6 +22,7 @@ from ..physics.pressure_ops import PressureOperators
 from . import krylov
 from .options import NonlinearOptions
 from .preconditioners import make_preconditioner
+from .stick_rows import StickRows
 
 #: most attempts ``auto`` waits with Picard after a dropped Newton solve
 AUTO_WAIT_MAX = 64
@@ -146,6 +147,7 @@ class ViscousStep:
         self.backoff = AutoBackoff(stats, newton, newton and opts.nonlinear == "auto")
         self.age = 0  # sub-steps since the last preconditioner setup
         self.warned = False
+        self.layers = StickRows(pde, grid)
         stats.update(
             steps=0, picard_last=0, picard_max=0, picard_total=0, gmres_total=0,
             picard_change=0.0, newton_steps=0,
@@ -201,6 +203,8 @@ class ViscousStep:
         t1 = t + 0.5 * dt
         rhs0, grad_div, extra = self._explicit_part(state_data, t, dt, scale)
         x = v0.copy() if rate_guess is None else v0 + dt * rate_guess
+        layers = self.layers.at(eps0, t1)
+        layers.fix(x)
         trial[0] = eps0
         change = np.inf
         last_count = 0
@@ -225,6 +229,7 @@ class ViscousStep:
             # arrays: fresh ones would be paged in on every iteration
             b = rhs0 + scale * V.viscous_force_into(self.zeros, t1, dx, kind, par, *faces,
                                                     *self.work)
+            layers.fix_rhs(b)
             # Jacobi and SGS are set up for every iterate (cheap); AMG's setup is reused
             # across iterates and steps until a solve needs more than rebuild_iters
             # iterations or it is reuse_steps steps old: a stale hierarchy is still a
@@ -233,14 +238,15 @@ class ViscousStep:
                     or not precond.setups or (it == 1 and self.age >= opts.reuse_steps)):
                 precond.update(eps0, faces, scale, extra)
                 self.age = 0
-            matvec = self._operator(eps0, scale, t1, grad_div)
+            matvec = layers.operator(self._operator(eps0, scale, t1, grad_div))
+            psolve = layers.preconditioner(precond.apply)
             count = [0]
 
             def callback(_):
                 count[0] += 1
 
             if use_newton:
-                sol, info = self._newton_solve(matvec, x, b, picard_count, callback)
+                sol, info = self._newton_solve(matvec, psolve, x, b, picard_count, callback)
                 stats["newton_steps"] += 1
                 if info != 0:  # too hard a system here: a Picard iteration instead
                     stats["gmres_total"] += count[0]
@@ -250,13 +256,14 @@ class ViscousStep:
                     continue
                 sol = x.ravel() + sol
             elif opts.krylov == "numba":
-                sol, info = krylov.gmres(matvec, precond.apply, b.ravel(), x.ravel(),
+                sol, info = krylov.gmres(matvec, psolve, b.ravel(), x.ravel(),
                                          rtol=self.rtol, restart=opts.gmres_restart,
                                          maxiter=200, callback=callback, work=self.krylov_basis)
             else:
                 A = LinearOperator((n, n), matvec=matvec, dtype=float)
                 sol, info = gmres(A, b.ravel(), x0=x.ravel(), rtol=self.rtol, atol=0.0,
-                                  restart=opts.gmres_restart, maxiter=200, M=precond.operator(),
+                                  restart=opts.gmres_restart, maxiter=200,
+                                  M=LinearOperator((n, n), matvec=psolve, dtype=float),
                                   callback=callback, callback_type="pr_norm")
             last_count = count[0]
             if not use_newton:
@@ -267,6 +274,7 @@ class ViscousStep:
                     "reduce run.dt")
             stats["gmres_total"] += last_count
             g_x = sol.reshape(x.shape)  # the Picard map G(x)
+            layers.fix(g_x)  # exact, not to the GMRES tolerance
             resid = g_x - x
             change = float(np.abs(resid).max()) / max(float(np.abs(g_x).max()), 1e-30)
             if not math.isfinite(change):
@@ -343,7 +351,7 @@ class ViscousStep:
 
         return matvec
 
-    def _newton_solve(self, matvec, x, b, picard_count, callback):
+    def _newton_solve(self, matvec, psolve, x, b, picard_count, callback):
         """The Newton correction d of ``J d = -F(x)``, ``F(x) = A(mu(x)) x - b(mu(x))``,
         within its GMRES budget: (d, info)."""
         opts, rtol = self.opts, self.rtol
@@ -354,7 +362,7 @@ class ViscousStep:
         eta = min(0.5, rtol * float(np.linalg.norm(b)) / max(r_norm, 1e-300))
         eta = max(eta, rtol)
         budget = max(opts.newton_gmres_min, opts.newton_gmres * picard_count)
-        return krylov.gmres(lambda y: matvec(y, True), self.precond.apply, -r, np.zeros(self.n),
+        return krylov.gmres(lambda y: matvec(y, True), psolve, -r, np.zeros(self.n),
                             rtol=eta, restart=opts.gmres_restart,
                             maxiter=-(-budget // opts.gmres_restart), callback=callback,
                             work=self.krylov_basis)
@@ -372,6 +380,9 @@ class ViscousStep:
         r_mass = K.evolution_rate(trial, t1, self.dx, self.g, self.mat_exp, self.kind,
                                   self.par)[0]
         state_data[0] = eps0 + dt * r_mass
+        # the layers carry w at mid-step (in v); the post-step hook, called once the step
+        # is accepted, moves them to the walls just after its end, so that a square-wave
+        # switch there is no jump inside the step for the error estimate to see
         state_data[1:] = v
         stats["picard_last"] = it
         stats["picard_max"] = max(stats["picard_max"], it)
