@@ -77,9 +77,11 @@ STICK = ["walls.y_lo.stick_layer=true", "walls.y_hi.stick_layer=true"]
 #: MFiX's viscosity cap (spec, model.md section 2), which also let the explicit RK4 run of
 #: docs/results.md step at 5.1e-6 s on 5.6 mm cells (uncapped: about 2e-8 s)
 MU_CAP = 100.0
-#: 10 x the spec's default gdot_min (1e-2 v0 / H): P sin^2(phi) / gdot_min is then at most
-#: about 4e3 Pa s at the floor, so the cap, not gdot_min, bounds the still bulk
-GDOT_MIN_EXPLICIT = 1e-2 * V0 / 0.0508
+#: the cap and floor with which the stick layer runs on paper-box (4 mm, semi-implicit and
+#: RK4 at 2.5e-4 s): the layer carries eps v0 along the moving wall into the end walls, and
+#: near the lid, where eps < eps_min and P = 0, only a low viscosity lets the powder flow
+#: back; with mu_cap = 0.5 or none the upstream top cell empties by t = 0.03-0.09 s
+MU_CAP_STICK, GDOT_MIN_STICK = 0.05, 1.0
 #: gdot_min at which P sin^2(phi) / gdot_min meets the cap at the floor pressure (about
 #: 400 Pa): the still bulk then has a viscosity proportional to P, so growing with depth
 GDOT_MIN_PRESSURE = 1.0
@@ -104,19 +106,18 @@ VARIANTS: dict[str, dict] = {
     "stick-layer": {"overrides": STICK, "note": "the first cell layer at each moving wall "
                     "carries the wall velocity (the paper's assumption)"},
     "stick-layer-capped": {
-        "overrides": [*STICK, f"material.mu_cap={MU_CAP!r}",
-                      f"material.gdot_min={GDOT_MIN_EXPLICIT!r}"],
-        "note": "stick layer with the cap and strain-rate floor an explicit code needs"},
+        "overrides": [*STICK, f"material.mu_cap={MU_CAP_STICK!r}",
+                      f"material.gdot_min={GDOT_MIN_STICK!r}"],
+        "note": "stick layer with the cap and strain-rate floor with which it runs"},
     **{f"friction-{d}": {"overrides": _friction(float(d)),
                          "note": f"Coulomb moving walls, phi_w = {d} deg; static walls no slip"}
        for d in (15, 25, 40)},
     "newtonian": {"overrides": None, "note": "constant viscosity of the bulk's order (derived "
                   "from the as-written record of the same grid)"},
     "capped-friction-walls": {
-        "overrides": [*STICK, f"material.mu_cap={MU_CAP!r}",
-                      f"material.gdot_min={GDOT_MIN_PRESSURE!r}"],
+        "overrides": [f"material.mu_cap={MU_CAP!r}", f"material.gdot_min={GDOT_MIN_PRESSURE!r}"],
         "note": "a capped frictional viscosity that grows with pressure (depth) everywhere, "
-                "behind stick walls"},
+                "behind no-slip walls"},
 }
 
 
