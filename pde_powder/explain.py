@@ -66,6 +66,11 @@ def explain(sim) -> str:
             detail = (f": speed {wall.speed:g} m/s along {wall.direction}, "
                       f"{wall.waveform} waveform" + (f", period {wall.period:g} s"
                                                      if wall.period else ""))
+        if getattr(wall, "friction_deg", None) is not None:
+            detail += (f"{',' if detail else ':'} Coulomb friction phi_w = "
+                       f"{wall.friction_deg:g} deg (tan {math.tan(math.radians(wall.friction_deg)):.3g}"
+                       "; sticks while the traction needed is at most tan(phi_w) P, else "
+                       "slips passing it)")
         skipped = not terms.axes[SIDES.index(side) // 2]
         lines.append(f"  {side:5s} {wall.kind}{detail}"
                      + ("  (not applied: no face loop along this axis)" if skipped else ""))

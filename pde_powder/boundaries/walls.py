@@ -15,12 +15,19 @@ adjacent cell a, face value = mean of the two):
   so the fluid at the wall moves with it (no slip relative to the wall);
 - no-slip static wall: a moving wall with speed 0;
 - free surface (flat, impermeable, shear free): normal component v_g = -v_a,
-  tangential components v_g = v_a.
+  tangential components v_g = v_a;
+- a moving or static wall with ``friction_deg`` (Coulomb friction, kind ``friction``):
+  ``kernel_code`` gives the friction code with tan(phi_w), and the fused kernel and the
+  frozen-viscosity operators apply the state-dependent rule of :mod:`..physics.wall_rules`
+  (it needs the face stress, which only they have). py-pde's own operators
+  (``set_ghost_cells``, ``make_virtual_point_evaluator``) get the stick limit, the no-slip
+  ghost, and warn once that they do (the simulator's rates never use them).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any
 
 import numba
@@ -29,7 +36,15 @@ from numba.extending import register_jitable
 from pde.grids.boundaries.local import BCBase
 
 from ..physics.waveforms import WAVEFORM_CODES, waveform_value, waveform_value_np
-from ..physics.wall_rules import BC_FREE_SURFACE, BC_WALL, fill_side_np, ghost_value
+from ..physics.wall_rules import (
+    BC_FREE_SURFACE,
+    BC_FRICTION,
+    BC_PAR_SIZE,
+    BC_WALL,
+    PAR_TAN_PHI_W,
+    fill_side_np,
+    ghost_value,
+)
 
 
 class PowderWallBC(BCBase):
@@ -52,8 +67,17 @@ class PowderWallBC(BCBase):
     # --- parameters -------------------------------------------------------
     def kernel_code(self) -> tuple[int, np.ndarray]:
         """Return (kind, par) for the fused kernel: par = speed (m/s), direction (3),
-        waveform code, period (s), phase (s)."""
-        return self.kind, np.array([0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+        waveform code, period (s), phase (s), tan(phi_w) (-)."""
+        return self.kind, np.array([0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0])
+
+    def _ghost_kind(self, kind: int) -> int:
+        """The kind py-pde's own operators apply: a friction side's stick limit."""
+        if kind != BC_FRICTION:
+            return kind
+        warnings.warn(f"{self.names[0]} at {self.grid.axes[self.axis]}={self.axis_coord}: "
+                      "py-pde's operators apply the no-slip stick limit of a friction wall; "
+                      "the Coulomb rule is in the pde_powder kernels", stacklevel=3)
+        return BC_WALL
 
     def _param_dict(self) -> dict[str, Any]:
         return {}
@@ -95,11 +119,13 @@ class PowderWallBC(BCBase):
             args: mapping that may hold the time ``t`` (s)
         """
         kind, par = self.kernel_code()
-        fill_side_np(data_full, self.axis, self.upper, kind, par, self._time(args), vel_offset=0)
+        fill_side_np(data_full, self.axis, self.upper, self._ghost_kind(kind), par,
+                     self._time(args), vel_offset=0)
 
     def make_virtual_point_evaluator(self):
         """Compiled ghost-cell value for py-pde's numba operators: f(arr, idx, args)."""
         kind, par = self.kernel_code()
+        kind = self._ghost_kind(kind)
         axis = self.axis
         speed, d0, d1, d2 = float(par[0]), float(par[1]), float(par[2]), float(par[3])
         code, period, phase = int(par[4]), float(par[5]), float(par[6])
@@ -126,12 +152,20 @@ class MovingWallBC(PowderWallBC):
         waveform (str): one of ``constant``, ``square``, ``sine``, ``cosine``
         period (float): s, > 0 (ignored for ``constant``)
         phase (float): time shift in s
+        friction_deg (float or None): Coulomb wall friction angle phi_w in degrees,
+            0 < phi_w < 90 (None: no slip)
     """
 
     names = ["moving_wall"]
 
     def _init_params(self, speed: float = 0.0, direction=(1.0, 0.0, 0.0),
-                     waveform: str = "constant", period: float = 1.0, phase: float = 0.0) -> None:
+                     waveform: str = "constant", period: float = 1.0, phase: float = 0.0,
+                     friction_deg: float | None = None) -> None:
+        if friction_deg is not None and not (math.isfinite(friction_deg)
+                                             and 0.0 < friction_deg < 90.0):
+            raise ValueError(f"friction_deg = {friction_deg!r} is outside the allowed range "
+                             "(0, 90) deg")
+        self.friction_deg = None if friction_deg is None else float(friction_deg)
         if waveform not in WAVEFORM_CODES:
             raise ValueError(f"waveform {waveform!r} unknown; allowed: {sorted(WAVEFORM_CODES)}")
         if not (math.isfinite(period) and period > 0):
@@ -147,12 +181,16 @@ class MovingWallBC(PowderWallBC):
 
     def _param_dict(self) -> dict[str, Any]:
         return {"speed": self.speed, "direction": self.direction, "waveform": self.waveform,
-                "period": self.period, "phase": self.phase}
+                "period": self.period, "phase": self.phase, "friction_deg": self.friction_deg}
 
     def kernel_code(self) -> tuple[int, np.ndarray]:
-        par = np.array([self.speed, *self.direction, float(WAVEFORM_CODES[self.waveform]),
-                        self.period, self.phase])
-        return BC_WALL, par
+        par = np.zeros(BC_PAR_SIZE)
+        par[:7] = [self.speed, *self.direction, float(WAVEFORM_CODES[self.waveform]),
+                   self.period, self.phase]
+        if self.friction_deg is None:
+            return BC_WALL, par
+        par[PAR_TAN_PHI_W] = math.tan(math.radians(self.friction_deg))
+        return BC_FRICTION, par
 
     def wall_velocity(self, t: float) -> np.ndarray:
         """Wall velocity (m/s) at time t (s)."""
@@ -169,16 +207,19 @@ class NoSlipWallBC(MovingWallBC):
 
     names = ["no_slip"]
 
-    def _init_params(self) -> None:
+    def _init_params(self, friction_deg: float | None = None) -> None:
         tangential = [0.0, 0.0, 0.0]
         tangential[(self.axis + 1) % 3] = 1.0
-        super()._init_params(speed=0.0, direction=tangential)
+        super()._init_params(speed=0.0, direction=tangential, friction_deg=friction_deg)
 
     def _param_dict(self) -> dict[str, Any]:
-        return {}
+        return {} if self.friction_deg is None else {"friction_deg": self.friction_deg}
 
     def get_mathematical_representation(self, field_name: str = "v") -> str:
-        return f"{field_name} = 0 at {self.grid.axes[self.axis]}={self.axis_coord}"
+        where = f"{self.grid.axes[self.axis]}={self.axis_coord}"
+        if self.friction_deg is not None:
+            return f"Coulomb friction {self.friction_deg:g} deg against v = 0 at {where}"
+        return f"{field_name} = 0 at {where}"
 
 
 class FreeSurfaceBC(PowderWallBC):
@@ -202,12 +243,14 @@ def bc_data_for_wall(wall) -> dict[str, Any] | str:
     """py-pde BC data for a scene wall (a :class:`pde_powder.scene.Wall`)."""
     if wall.kind == "periodic":
         return "periodic"
+    friction = getattr(wall, "friction_deg", None)
+    extra = {} if friction is None else {"friction_deg": friction}
     if wall.kind == "no_slip":
-        return {"type": "no_slip"}
+        return {"type": "no_slip", **extra}
     if wall.kind == "free_surface":
         return {"type": "free_surface"}
     if wall.kind == "moving":
         return {"type": "moving_wall", "speed": wall.speed, "direction": list(wall.direction),
                 "waveform": wall.waveform, "period": wall.period if wall.period is not None else 1.0,
-                "phase": wall.phase}
+                "phase": wall.phase, **extra}
     raise ValueError(f"unknown wall kind {wall.kind!r}")

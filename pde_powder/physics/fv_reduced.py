@@ -67,7 +67,15 @@ from pde_powder.physics.materials import (
     material_viscosities,
     valid_material,
 )
-from pde_powder.physics.wall_rules import BC_PERIODIC, fill_side
+from pde_powder.physics.wall_rules import (
+    BC_FRICTION,
+    BC_PERIODIC,
+    PAR_TAN_PHI_W,
+    fill_friction_side,
+    fill_side,
+    friction_fraction,
+)
+from pde_powder.physics.waveforms import waveform_value
 
 # >>> terms (rewritten in every generated variant by rate_variants.render_variant)
 MATERIAL = -1
@@ -103,12 +111,27 @@ def _material_kind(mat):
     return MATERIAL
 
 
+@numba.njit(inline="always", cache=True)
+def _side_fractions(w, axis, upper):
+    """The stick fractions (row 2 of the face array ``w`` of ``axis``) of one side, as a 2D
+    array over the other two axes in the order of the ghost-fill view."""
+    if axis == 0:
+        return w[2, w.shape[1] - 1 if upper else 0]
+    if axis == 1:
+        return w[2, :, w.shape[2] - 1 if upper else 0]
+    return w[2, :, :, w.shape[3] - 1 if upper else 0].T
+
+
 @numba.njit(cache=True)
-def fill_ghosts(pad, t, bc_kind, bc_par):
+def fill_ghosts(pad, t, bc_kind, bc_par, wx=None, wy=None, wz=None):
     """Fill the ghost cells (faces, edges, corners) of the padded state ``pad``
     (4, nx+2, ny+2, nz+2; interior eps and v) at time ``t`` (s) for the axes that have a
     face loop (the ghost layer of a skipped axis is never read); ``bc_kind``, ``bc_par``:
-    side codes and parameters of :mod:`.wall_rules` (an unknown code raises ValueError)."""
+    side codes and parameters of :mod:`.wall_rules` (an unknown code raises ValueError).
+
+    ``wx, wy, wz``: face arrays whose row 2 holds the stick fraction of every friction
+    face (:func:`friction_faces`); left out, friction sides get their stick trial (no
+    slip)."""
     for axis in range(3):
         if not (ALL_AXES or AXES[axis]):
             continue
@@ -123,8 +146,79 @@ def fill_ghosts(pad, t, bc_kind, bc_par):
             view[:, 0] = view[:, n]
             view[:, n + 1] = view[:, 1]
         else:
-            fill_side(view, axis, False, bc_kind[2 * axis], bc_par[2 * axis], t)
-            fill_side(view, axis, True, bc_kind[2 * axis + 1], bc_par[2 * axis + 1], t)
+            for upper in (False, True):
+                side = 2 * axis + int(upper)
+                if wx is None:
+                    fill_side(view, axis, upper, bc_kind[side], bc_par[side], t)
+                elif bc_kind[side] == BC_FRICTION:
+                    w = wx if axis == 0 else (wy if axis == 1 else wz)
+                    # the other two axes in the order of the view: (y, z), (x, z), (y, x)
+                    p_ax = 0 if axis == 1 else 1
+                    q_ax = 0 if axis == 2 else 2
+                    fill_friction_side(view, axis, upper, bc_par[side], t,
+                                       _side_fractions(w, axis, upper),
+                                       _periodic(p_ax, bc_kind), _periodic(q_ax, bc_kind))
+                else:
+                    fill_side(view, axis, upper, bc_kind[side], bc_par[side], t)
+
+
+@numba.njit(inline="always", cache=True)
+def has_friction(bc_kind):
+    """True if a side has the Coulomb friction code."""
+    for side in range(6):
+        if bc_kind[side] == BC_FRICTION:
+            return True
+    return False
+
+
+@numba.njit(cache=True)
+def friction_faces(flat, pcell, shape, inv_dx, mat, bc_kind, bc_par, t, w, a):
+    """Viscosities (rows 0, 1: mu, kap in Pa s) and stick fraction (row 2) of the friction
+    faces normal to axis ``a`` into the face array ``w`` (>= 3 rows; other faces are not
+    touched), from the padded state ``flat`` holding the stick-trial ghosts (every friction
+    side filled as no slip) and its cell pressures ``pcell`` (Pa). The rule is that of
+    :mod:`.wall_rules` (:func:`~.wall_rules.friction_fraction`); the face gradient, the
+    face pressure and the viscosities are those of :func:`_faces_along`, bit for bit."""
+    st0, st1, sa, o0, o1, o2 = face_layout(a, shape)
+    strides = (st0, st1, 1)
+    nf0, nf1, nf2 = w.shape[1], w.shape[2], w.shape[3]
+    kind = _material_kind(mat)
+    grad = np.zeros((3, 3))
+    for upper in (False, True):
+        side = 2 * a + int(upper)
+        if bc_kind[side] != BC_FRICTION:
+            continue
+        par = bc_par[side]
+        s = waveform_value(int(par[4]), t, par[5], par[6])
+        f_idx = shape[a] if upper else 0
+        for p in range(nf1 if a == 0 else nf0):
+            for q in range(nf1 if a == 2 else nf2):
+                if a == 0:
+                    i, j, k = f_idx, p, q
+                elif a == 1:
+                    i, j, k = p, f_idx, q
+                else:
+                    i, j, k = p, q, f_idx
+                L = (i + o0) * st0 + (j + o1) * st1 + (k + o2)
+                R = L + sa
+                _gradient(flat, L, R, a, strides, inv_dx, grad)
+                divv = grad[0, 0] + grad[1, 1] + grad[2, 2]
+                p_f = 0.5 * (pcell[L] + pcell[R])
+                mu, kap = material_viscosities(
+                    kind, grad[0, 0], grad[1, 1], grad[2, 2], 0.5 * (grad[0, 1] + grad[1, 0]),
+                    0.5 * (grad[1, 2] + grad[2, 1]), 0.5 * (grad[0, 2] + grad[2, 0]), divv,
+                    p_f, mat)
+                inner = L if upper else R
+                # the tangential traction at stick fraction r is -(A + r B) (wall_rules)
+                m = (-2.0 if upper else 2.0) * mu * inv_dx[a]
+                c1 = 1 if a == 0 else 0
+                c2 = 1 if a == 2 else 2
+                b1 = m * (flat[1 + c1, inner] - par[0] * s * par[1 + c1])
+                b2 = m * (flat[1 + c2, inner] - par[0] * s * par[1 + c2])
+                w[0, i, j, k] = mu
+                w[1, i, j, k] = kap
+                w[2, i, j, k] = friction_fraction(par[PAR_TAN_PHI_W], pcell[inner],
+                                                  mu * grad[a, c1], mu * grad[a, c2], b1, b2)
 
 
 @numba.njit(inline="always", cache=True)
@@ -149,9 +243,11 @@ def _gradient(flat, L, R, a, strides, inv_dx, grad):
 
 
 @numba.njit(cache=True, parallel=True)
-def _faces_along(a, flat, pcell, shape, inv_dx, mat, bc_kind, flux):
+def _faces_along(a, flat, pcell, shape, inv_dx, mat, bc_kind, flux, w):
     """Fluxes through the faces normal to axis ``a`` into ``flux`` (4, nf0, nf1, nf2):
-    row 0 volume-fraction flux (m/s), rows 1..3 momentum flux (Pa).
+    row 0 volume-fraction flux (m/s), rows 1..3 momentum flux (Pa). A friction face takes
+    its viscosities from the face array ``w`` (:func:`friction_faces`: those of its stick
+    trial; ``w`` is not read elsewhere).
 
     The face gradient is held in a 3x3 array per face here: the flux needs all nine entries
     (the invariant, the divergence, three stress rows), and the loop runs over every term of
@@ -164,6 +260,8 @@ def _faces_along(a, flat, pcell, shape, inv_dx, mat, bc_kind, flux):
     rho_s = mat[MAT_RHO_S]
     viscous = mat[MAT_VISCOUS] != 0.0
     wall = not _periodic(a, bc_kind)
+    fric_lo = wall and bc_kind[2 * a] == BC_FRICTION
+    fric_hi = wall and bc_kind[2 * a + 1] == BC_FRICTION
     kind = _material_kind(mat)
     for i in numba.prange(nf0):
         # entries of skipped axes and components are never written: they must be 0
@@ -181,6 +279,9 @@ def _faces_along(a, flat, pcell, shape, inv_dx, mat, bc_kind, flux):
                     kind, grad[0, 0], grad[1, 1], grad[2, 2], 0.5 * (grad[0, 1] + grad[1, 0]),
                     0.5 * (grad[1, 2] + grad[2, 1]), 0.5 * (grad[0, 2] + grad[2, 0]), divv,
                     p_f, mat)
+                if boundary and ((fric_lo and f_idx == 0) or (fric_hi and f_idx == n_a)):
+                    mu = w[0, i, j, k]
+                    kap = w[1, i, j, k]
                 if not viscous:
                     mu = 0.0
                     kap = 0.0
@@ -231,12 +332,37 @@ def face_fluxes(state, t, dx, mat, bc_kind, bc_par, fx, fy, fz):
     cell_pressure(flat, mat, pcell)
     inv_dx = 1.0 / dx
     shape = (n0, n1, n2)
+    wx, wy, wz = friction_arrays(shape, bc_kind)
+    if has_friction(bc_kind):
+        # the ghosts above are the stick trial; the friction faces' rule needs it whole
+        # (edges and corners included) before their ghosts change
+        for a, w in ((0, wx), (1, wy), (2, wz)):
+            if ALL_AXES or AXES[a]:
+                friction_faces(flat, pcell, shape, inv_dx, mat, bc_kind, bc_par, t, w, a)
+        fill_ghosts(pad, t, bc_kind, bc_par, wx, wy, wz)
     if AXES[0]:
-        _faces_along(0, flat, pcell, shape, inv_dx, mat, bc_kind, fx)
+        _faces_along(0, flat, pcell, shape, inv_dx, mat, bc_kind, fx, wx)
     if AXES[1]:
-        _faces_along(1, flat, pcell, shape, inv_dx, mat, bc_kind, fy)
+        _faces_along(1, flat, pcell, shape, inv_dx, mat, bc_kind, fy, wy)
     if AXES[2]:
-        _faces_along(2, flat, pcell, shape, inv_dx, mat, bc_kind, fz)
+        _faces_along(2, flat, pcell, shape, inv_dx, mat, bc_kind, fz, wz)
+
+
+@numba.njit(cache=True)
+def friction_arrays(shape, bc_kind):
+    """Face arrays (3, faces) of (mu, kap, r) for the axes with a friction side, stick
+    fraction 1 (no slip) until :func:`friction_faces` writes it; (3, 0, 0, 0) elsewhere."""
+    n0, n1, n2 = shape
+    out = []
+    for a in range(3):
+        if bc_kind[2 * a] == BC_FRICTION or bc_kind[2 * a + 1] == BC_FRICTION:
+            dims = (n0 + int(a == 0), n1 + int(a == 1), n2 + int(a == 2))
+        else:
+            dims = (0, 0, 0)
+        w = np.empty((3,) + dims)
+        w[2] = 1.0
+        out.append(w)
+    return out[0], out[1], out[2]
 
 
 @numba.njit(inline="always", cache=True)

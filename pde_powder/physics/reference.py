@@ -313,6 +313,15 @@ def repose_acceleration(theta_deg, phi_deg, g):
     return 0.0
 
 
+def friction_column_velocity(t, V, phi_w_deg, phi_deg, g):
+    """Mass-mean velocity (m/s) of a powder column on a floor moving at V (m/s) from rest,
+    with Coulomb wall friction phi_w (spec 7.1): ``min(a t, V)`` with ``a = g tan(phi_w)``
+    while ``tan(phi_w) < sin(phi)``, else ``a = g sin(phi)`` (the material yields)."""
+    tan_w = math.tan(math.radians(phi_w_deg))
+    a = g * min(tan_w, math.sin(math.radians(phi_deg)))
+    return np.minimum(a * np.asarray(t, dtype=float), V)
+
+
 def critical_repose_angle_deg(phi_deg):
     """Slope angle (deg) where the layer starts to flow: ``atan(sin phi)`` (26.57 at 30)."""
     return math.degrees(math.atan(math.sin(math.radians(phi_deg))))

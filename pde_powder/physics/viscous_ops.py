@@ -9,8 +9,14 @@ uses exactly the face stencil of the fused kernel (:mod:`.face_stencil`), so wit
 equals the viscous part of the fused rate; the tests use the fused kernel's numpy
 twin (full rate minus the rate without viscous stress) as the independent reference.
 
-Face arrays: ``vx`` has shape (2, nx+1, ny, nz) holding (mu, kap) in Pa s on the
-x-faces, ``vy`` (2, nx, ny+1, nz), ``vz`` (2, nx, ny, nz+1).
+Face arrays: ``vx`` has shape (3, nx+1, ny, nz) holding (mu, kap) in Pa s and the stick
+fraction r (-) on the x-faces, ``vy`` (3, nx, ny+1, nz), ``vz`` (3, nx, ny, nz+1). r is 1
+except on the faces of Coulomb friction walls (:mod:`.wall_rules`), where
+:func:`face_viscosities` sets it with their viscosities (those of the stick trial) from
+the state, as the fused kernel does; frozen with the viscosities, it makes the wall a
+linear Robin condition (ghost ``(1 - 2 r) v + 2 r v_wall``) for the operators. The Newton
+tangent keeps a friction face's viscosities and r frozen (its flow direction is 0 there):
+the Coulomb law is not differentiated, so Newton converges linearly on friction faces.
 """
 
 from __future__ import annotations
@@ -21,9 +27,9 @@ import numba
 import numpy as np
 
 from .face_stencil import face_layout, normal_derivative, shear_flux, tangential_derivative
-from .fv_reduced import cell_pressure, fill_ghosts
+from .fv_reduced import cell_pressure, fill_ghosts, friction_arrays, friction_faces, has_friction
 from .materials import KIND_POWDER, MAT_KIND, MAT_MU_CAP, MAT_SIN_PHI, material_viscosities
-from .wall_rules import BC_PERIODIC
+from .wall_rules import BC_FRICTION, BC_PERIODIC
 
 
 @numba.njit(inline="always", cache=True)
@@ -210,10 +216,36 @@ def _padded(eps, v, t, bc_kind, bc_par):
 
 
 @numba.njit(cache=True)
+def _keep_friction_faces(a, bc_kind, w, visc, tens):
+    """Copy (mu, kap, r) of the friction faces normal to ``a`` from ``w`` into ``visc`` and
+    zero their flow directions (the tangent freezes them)."""
+    for upper in (False, True):
+        if bc_kind[2 * a + int(upper)] != BC_FRICTION:
+            continue
+        f = visc.shape[1 + a] - 1 if upper else 0
+        for row in range(3):
+            if a == 0:
+                visc[row, f] = w[row, f]
+            elif a == 1:
+                visc[row, :, f] = w[row, :, f]
+            else:
+                visc[row, :, :, f] = w[row, :, :, f]
+        if tens is not None:
+            for row in range(6):
+                if a == 0:
+                    tens[row, f] = 0.0
+                elif a == 1:
+                    tens[row, :, f] = 0.0
+                else:
+                    tens[row, :, :, f] = 0.0
+
+
+@numba.njit(cache=True)
 def face_viscosities(state, t, dx, mat, bc_kind, bc_par, vx, vy, vz, tx=None, ty=None,
                      tz=None):
-    """Fill (mu, kap) (Pa s) on all faces from ``state`` (4, nx, ny, nz) at time t (s), and
-    the flow directions into ``tx, ty, tz`` if given (:func:`face_tangents`)."""
+    """Fill (mu, kap) (Pa s) and the stick fraction r (-, module docstring) on all faces
+    from ``state`` (4, nx, ny, nz) at time t (s), and the flow directions into
+    ``tx, ty, tz`` if given (:func:`face_tangents`)."""
     pad = _padded(state[0], state[1:], t, bc_kind, bc_par)
     flat = pad.reshape((4, -1))
     shape = (state.shape[1], state.shape[2], state.shape[3])
@@ -222,9 +254,24 @@ def face_viscosities(state, t, dx, mat, bc_kind, bc_par, vx, vy, vz, tx=None, ty
     # evaluation were most of this function's time
     pcell = np.empty(flat.shape[1])
     cell_pressure(flat, mat, pcell)
+    vx[2] = 1.0
+    vy[2] = 1.0
+    vz[2] = 1.0
+    friction = has_friction(bc_kind)
+    wx, wy, wz = friction_arrays(shape, bc_kind)
+    if friction:
+        # the fused kernel's two passes: the rule on the stick trial, then its ghosts
+        friction_faces(flat, pcell, shape, inv_dx, mat, bc_kind, bc_par, t, wx, 0)
+        friction_faces(flat, pcell, shape, inv_dx, mat, bc_kind, bc_par, t, wy, 1)
+        friction_faces(flat, pcell, shape, inv_dx, mat, bc_kind, bc_par, t, wz, 2)
+        fill_ghosts(pad, t, bc_kind, bc_par, wx, wy, wz)
     _face_viscosities(0, flat, pcell, shape, inv_dx, mat, vx, tx)
     _face_viscosities(1, flat, pcell, shape, inv_dx, mat, vy, ty)
     _face_viscosities(2, flat, pcell, shape, inv_dx, mat, vz, tz)
+    if friction:
+        _keep_friction_faces(0, bc_kind, wx, vx, tx)
+        _keep_friction_faces(1, bc_kind, wy, vy, ty)
+        _keep_friction_faces(2, bc_kind, wz, vz, tz)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -238,7 +285,7 @@ def _force_into(v, t, dx, bc_kind, bc_par, vx, vy, vz, pad, fx, fy, fz, eps, sca
         for i in numba.prange(n0):
             for j in range(n1):
                 pad[1 + c, i + 1, j + 1, 1:n2 + 1] = v[c, i, j]
-    fill_ghosts(pad, t, bc_kind, bc_par)
+    fill_ghosts(pad, t, bc_kind, bc_par, vx, vy, vz)
     flat = pad.reshape((4, -1))
     inv_dx = 1.0 / dx
     shape = (n0, n1, n2)
@@ -330,10 +377,14 @@ def force_buffers(shape):
 
 
 def face_arrays(shape) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Empty (mu, kap) face arrays for a grid of ``shape`` (nx, ny, nz)."""
+    """(mu, kap, r) face arrays for a grid of ``shape`` (nx, ny, nz): viscosities
+    uninitialised, stick fraction r = 1 (:func:`face_viscosities` fills all three)."""
     n0, n1, n2 = shape
-    return (np.empty((2, n0 + 1, n1, n2)), np.empty((2, n0, n1 + 1, n2)),
-            np.empty((2, n0, n1, n2 + 1)))
+    out = (np.empty((3, n0 + 1, n1, n2)), np.empty((3, n0, n1 + 1, n2)),
+           np.empty((3, n0, n1, n2 + 1)))
+    for w in out:
+        w[2] = 1.0
+    return out
 
 
 def tangent_arrays(shape) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -17,14 +17,49 @@ mean of ghost and interior cell). The volume fraction always gets a zero normal 
   at rest, a boundary face of weight ``w`` adds ``(1 - a) w`` to the diagonal
   (:func:`diagonal_factors`: 2 at a no-slip wall, 0 for a mirrored ghost).
 
+A kind may instead be *state dependent* (``WallKind.state_dependent``): its tangential
+ghost is ``(1 - 2 r) interior + 2 r wall`` with a stick fraction ``r`` in [0, 1] of every
+boundary face, computed from the stress next to the wall (``r = 1``: no slip, ``r = 0``:
+shear free). The only such kind is Coulomb friction (``friction``, code ``BC_FRICTION``):
+
+- ``sigma_n``: the pressure P(eps) of the cell next to the face, which is the face pressure
+  of the scheme (the ghost eps equals the interior eps); the viscous normal stress is left
+  out because it depends on the ghost velocities being computed (the rule would become
+  implicit in itself), vanishes at rest, where the Coulomb law holds the weight, and for
+  the powder scales with P through 1/q, i.e. with the regularisation; negative values
+  (Newtonian tension) count as 0;
+- ``m = 2 mu_f / dx_n`` with ``mu_f`` the shear viscosity of the face evaluated with the
+  no-slip ghost (the stick trial); ``tau*``, the traction that sticking needs, is the
+  stick trial's tangential face traction, ``m (v_int - v_wall)`` plus ``mu_f`` times the
+  tangential derivative of the normal velocity (exactly 0 at an impermeable wall except
+  on the edges it shares with a moving wall, where the corner ghosts hold that wall's
+  velocity);
+- stick (``r = 1``) if ``|tau*| <= tan(phi_w) sigma_n``; else the Robin (slip) rule
+  ``v_f = (m v_int + H_w v_wall) / (m + H_w)``, ``r = H_w / (m + H_w)``, with
+  ``H_w = tan(phi_w) sigma_n / |v_s|`` at the slip ``v_s`` that this rule itself gives:
+  ``r = tan(phi_w) sigma_n / (m |v_int - v_wall|)`` where the normal-velocity part is 0
+  (:func:`friction_fraction` solves the general case), and the face passes exactly
+  ``tan(phi_w) sigma_n`` opposite to the slip. Deciding stick directly keeps
+  ``|v_s| > 0`` in the slip branch, so no slip-velocity floor ``v_eps`` is needed.
+
+The kernels that use a friction face evaluate its viscosities once, with the stick trial,
+and keep them for that face's flux (with the face viscosity recomputed from the slipping
+gradient the frictional law would again pass ``P sin(phi)``, rate independent). The
+frozen-viscosity operators of :mod:`.viscous_ops` store ``r`` with the face viscosities
+(row 2 of their face arrays) and freeze it like them (one Picard iterate). Since
+``|tau*| = 2 mu_f |D_nt| <= P sin(phi)`` for the frictional law, a wall with ``tan(phi_w) >= sin(phi)``
+always sticks and gives the no-slip result to the last bit.
+
 The codes (``BC_*``) are what the kernels receive in ``bc_kind[side]`` for the sides x-,
 x+, y-, y+, z-, z+; ``bc_par[side]`` holds the wall speed (m/s), its direction (3), the
-waveform code, period (s) and phase (s) (:mod:`.waveforms`). :func:`check_boundary_codes`
-rejects any other code before a kernel sees it.
+waveform code, period (s), phase (s) (:mod:`.waveforms`) and ``tan(phi_w)`` (-, read only
+by the friction kind). :func:`check_boundary_codes` rejects any other code before a
+kernel sees it.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numba
@@ -32,9 +67,12 @@ import numpy as np
 
 from .waveforms import waveform_value, waveform_value_np
 
-BC_PERIODIC, BC_WALL, BC_FREE_SURFACE = 0, 1, 2
-BC_PAR_SIZE = 7
-"""int: length of ``bc_par[side]``: speed, direction (3), waveform code, period, phase"""
+BC_PERIODIC, BC_WALL, BC_FREE_SURFACE, BC_FRICTION = 0, 1, 2, 3
+BC_PAR_SIZE = 8
+"""int: length of ``bc_par[side]``: speed, direction (3), waveform code, period, phase,
+tan(phi_w)"""
+PAR_TAN_PHI_W = 7
+"""int: index of tan(phi_w) (-) in ``bc_par[side]`` (friction kind)"""
 
 
 @dataclass(frozen=True)
@@ -47,6 +85,8 @@ class WallKind:
         normal (a, b): ghost = a * interior + b * wall velocity, normal component
         tangential (a, b): the same for the two tangential components
         meaning (str): the condition on the face, in words
+        state_dependent (bool): the tangential rule has a per-face stick fraction r
+            (module docstring); ``tangential`` is then its stick limit r = 1
     """
 
     name: str
@@ -54,6 +94,7 @@ class WallKind:
     normal: tuple[float, float]
     tangential: tuple[float, float]
     meaning: str
+    state_dependent: bool = False
 
 
 WALL_KINDS: dict[str, WallKind] = {
@@ -62,6 +103,10 @@ WALL_KINDS: dict[str, WallKind] = {
                  "no slip: the face velocity is the wall velocity speed s(t) direction"),
         WallKind("free_surface", BC_FREE_SURFACE, (-1.0, 0.0), (1.0, 0.0),
                  "flat, impermeable, shear free: v_n = 0, d v_t / d n = 0"),
+        WallKind("friction", BC_FRICTION, (-1.0, 2.0), (-1.0, 2.0),
+                 "Coulomb friction tan(phi_w) against the wall velocity: stick while the "
+                 "traction needed is at most tan(phi_w) sigma_n, else slip passing it",
+                 state_dependent=True),
     )
 }
 """dict: name -> :class:`WallKind` of every non-periodic boundary kind the kernels know"""
@@ -85,7 +130,7 @@ def allowed_codes() -> dict[int, str]:
 def check_boundary_codes(bc_kind, bc_par=None, names=("x-", "x+", "y-", "y+", "z-", "z+")
                          ) -> None:
     """Raise ValueError unless every side code is periodic or a registered kind, both sides
-    of an axis are periodic or neither, and ``bc_par`` (if given) is (6, 7); ``names``: how
+    of an axis are periodic or neither, and ``bc_par`` (if given) is (6, BC_PAR_SIZE); ``names``: how
     the messages call the six sides."""
     codes = allowed_codes()
     bc_kind = np.asarray(bc_kind)
@@ -108,7 +153,10 @@ def check_boundary_codes(bc_kind, bc_par=None, names=("x-", "x+", "y-", "y+", "z
 def diagonal_factors(bc_kind) -> np.ndarray:
     """(6, 3): ``1 - a`` of the ghost rule of each side and velocity component, the factor
     of a boundary face's weight on the diagonal of the linear (walls at rest) viscous
-    operator; periodic sides (handled apart by the callers) get NaN."""
+    operator; periodic sides (handled apart by the callers) get NaN. For a state-dependent
+    kind this is its stick limit (2); the tangential factor of such a face is ``2 r``: the
+    callers scale the face weight by its stick fraction r (row 2 of the face arrays of
+    :mod:`.viscous_ops`, 1 on every other face)."""
     out = np.full((6, 3), np.nan)
     for side in range(6):
         code = int(bc_kind[side])
@@ -142,6 +190,62 @@ def ghost_value_np(kind, normal, interior, wall):
 
 
 @numba.njit(inline="always", cache=True)
+def friction_fraction(tan_w, sigma_n, a1, a2, b1, b2):
+    """Stick fraction r (-) of a Coulomb wall face whose tangential traction at stick
+    fraction r is ``-(A + r B)`` (Pa, two tangential components): ``A = mu_f d v_n / d x_t``
+    (the part from the normal velocity, 0 at an impermeable wall away from its edges) and
+    ``B = +-m (v_int - v_wall)`` (``m = 2 mu_f / dx_n``). Returns 1 (stick) if
+    ``|A + B| <= tan_w max(sigma_n, 0)`` (sigma_n in Pa), else the r in [0, 1) at which
+    ``|A + r B|`` is that limit (``tan_w sigma_n / (m |v_int - v_wall|)`` where A = 0), or,
+    if ``|A|`` alone exceeds it, the r of the least traction (module docstring)."""
+    tau_max = tan_w * max(sigma_n, 0.0)
+    s1, s2 = a1 + b1, a2 + b2
+    if s1 * s1 + s2 * s2 <= tau_max * tau_max:
+        return 1.0
+    bb = b1 * b1 + b2 * b2
+    if bb == 0.0:
+        return 1.0  # no velocity difference: r does not enter the face
+    ab = a1 * b1 + a2 * b2
+    aa = a1 * a1 + a2 * a2
+    if aa >= tau_max * tau_max:
+        return min(max(-ab / bb, 0.0), 1.0)
+    if aa == 0.0:
+        return tau_max / math.sqrt(bb)
+    return (-ab + math.sqrt(ab * ab - bb * (aa - tau_max * tau_max))) / bb
+
+
+def friction_fraction_np(tan_w, sigma_n, a1, a2, b1, b2):
+    """Numpy twin of :func:`friction_fraction` (arrays)."""
+    tau2 = (tan_w * np.maximum(sigma_n, 0.0)) ** 2
+    a1, a2, b1, b2 = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (a1, a2, b1, b2)))
+    bb = b1 * b1 + b2 * b2
+    ab = a1 * b1 + a2 * b2
+    aa = a1 * a1 + a2 * a2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        root = np.where(aa == 0.0, np.sqrt(tau2 / bb),
+                        (-ab + np.sqrt(np.maximum(ab * ab - bb * (aa - tau2), 0.0))) / bb)
+        least = np.clip(-ab / bb, 0.0, 1.0)
+    r = np.where(aa >= tau2, least, root)
+    stick = ((a1 + b1) ** 2 + (a2 + b2) ** 2 <= tau2) | (bb == 0.0)
+    return np.where(stick, 1.0, r)
+
+
+@numba.njit(inline="always", cache=True)
+def friction_ghost(r, interior, wall):
+    """Tangential ghost value (m/s) of a Coulomb face with stick fraction ``r``:
+    ``(1 - 2 r) interior + 2 r wall``, the no-slip rule itself at r = 1."""
+    if r == 1.0:
+        return ghost_value(BC_WALL, False, interior, wall)
+    return (1.0 - 2.0 * r) * interior + 2.0 * r * wall
+
+
+def friction_ghost_np(r, interior, wall):
+    """Numpy twin of :func:`friction_ghost` (arrays)."""
+    return np.where(r == 1.0, ghost_value_np(BC_WALL, False, interior, wall),
+                    (1.0 - 2.0 * r) * interior + 2.0 * r * wall)
+
+
+@numba.njit(inline="always", cache=True)
 def valid_side_code(kind):
     """True if ``kind`` is a registered non-periodic code (compiled check)."""
     return 0 < kind < GHOST_RULE.shape[0] and not np.isnan(GHOST_RULE[kind, 0, 0])
@@ -166,6 +270,62 @@ def fill_side(view, axis, upper, kind, par, t):
                 view[1 + c, g, p, q] = ghost_value(kind, c == axis, view[1 + c, a, p, q], w)
 
 
+@numba.njit(cache=True)
+def fill_friction_side(view, axis, upper, par, t, r, wrap_p, wrap_q):
+    """:func:`fill_side` for a friction side with the stick fractions ``r`` (n_p, n_q) of
+    its faces (the other two axes in the order of ``view``); the ghost rows of those axes
+    (edges, corners) take r of the periodic image (``wrap_p``, ``wrap_q``) or of the
+    nearest face."""
+    n = view.shape[1] - 2
+    g = n + 1 if upper else 0
+    a = n if upper else 1
+    s = waveform_value(int(par[4]), t, par[5], par[6])
+    n_p, n_q = view.shape[2] - 2, view.shape[3] - 2
+    for p in range(view.shape[2]):
+        rp = _border_index(p, n_p, wrap_p)
+        for q in range(view.shape[3]):
+            rq = _border_index(q, n_q, wrap_q)
+            view[0, g, p, q] = view[0, a, p, q]  # eps: zero normal gradient
+            for c in range(3):
+                w = par[0] * s * par[1 + c]
+                if c == axis:
+                    view[1 + c, g, p, q] = ghost_value(BC_WALL, True, view[1 + c, a, p, q], w)
+                else:
+                    view[1 + c, g, p, q] = friction_ghost(r[rp, rq], view[1 + c, a, p, q], w)
+
+
+@numba.njit(inline="always", cache=True)
+def _border_index(p, n, wrap):
+    """Index into a face array of n entries of padded position p (0 .. n+1)."""
+    if p == 0:
+        return n - 1 if wrap else 0
+    if p == n + 1:
+        return 0 if wrap else n - 1
+    return p - 1
+
+
+def border_pad_np(r, wrap_p, wrap_q):
+    """Numpy twin of the indexing of :func:`fill_friction_side`: ``r`` (n_p, n_q) padded by
+    one row on each side, by its periodic image (``wrap``) or its edge."""
+    r = np.pad(r, ((1, 1), (0, 0)), mode="wrap" if wrap_p else "edge")
+    return np.pad(r, ((0, 0), (1, 1)), mode="wrap" if wrap_q else "edge")
+
+
+def fill_friction_side_np(data_full, axis, upper, par, t, r, wrap_p, wrap_q):
+    """Numpy twin of :func:`fill_friction_side` (padded state (4, nx+2, ny+2, nz+2))."""
+    view = np.moveaxis(data_full, 1 + axis, 1)
+    g, a = (-1, -2) if upper else (0, 1)
+    s = float(waveform_value_np(int(par[4]), t, par[5], par[6]))
+    rp = border_pad_np(np.asarray(r, dtype=float), wrap_p, wrap_q)
+    for c in range(3):
+        w = par[0] * s * par[1 + c]
+        if c == axis:
+            view[1 + c, g] = ghost_value_np(BC_WALL, True, view[1 + c, a], w)
+        else:
+            view[1 + c, g] = friction_ghost_np(rp, view[1 + c, a], w)
+    view[0, g] = view[0, a]
+
+
 def fill_side_np(data_full, axis, upper, kind, par, t, vel_offset=1):
     """Numpy twin of :func:`fill_side` for one non-periodic side, over the full extent.
 
@@ -187,7 +347,9 @@ def fill_side_np(data_full, axis, upper, kind, par, t, vel_offset=1):
     if vel_offset == 1:
         view[0, g] = view[0, a]
 
-__all__ = ["BC_FREE_SURFACE", "BC_PAR_SIZE", "BC_PERIODIC", "BC_WALL", "GHOST_RULE",
-           "WALL_KINDS", "WallKind", "allowed_codes", "check_boundary_codes",
-           "diagonal_factors", "fill_side", "fill_side_np", "ghost_value", "ghost_value_np",
-           "valid_side_code"]
+__all__ = ["BC_FREE_SURFACE", "BC_FRICTION", "BC_PAR_SIZE", "BC_PERIODIC", "BC_WALL",
+           "GHOST_RULE", "PAR_TAN_PHI_W", "WALL_KINDS", "WallKind", "allowed_codes",
+           "border_pad_np", "check_boundary_codes", "diagonal_factors",
+           "fill_friction_side", "fill_friction_side_np", "fill_side", "fill_side_np",
+           "friction_fraction", "friction_fraction_np", "friction_ghost", "friction_ghost_np",
+           "ghost_value", "ghost_value_np", "valid_side_code"]

@@ -161,7 +161,8 @@ class Wall:
     walls only: speed (m/s, any sign), direction (unit vector tangential to
     the wall), waveform ("square" | "sine" | "cosine" | "constant"), period
     (s; None for a constant waveform) and phase (s). Non-moving walls keep
-    these fields None.
+    these fields None. friction_deg: Coulomb wall friction angle phi_w (deg,
+    0 < phi_w < 90) of a "no_slip" or "moving" wall; None: no slip.
     """
 
     kind: str = "no_slip"
@@ -170,6 +171,7 @@ class Wall:
     waveform: str | None = None
     period: float | None = None
     phase: float | None = None
+    friction_deg: float | None = None
 
     @property
     def moving(self) -> bool:

@@ -154,13 +154,14 @@ def _wall(side: str, value: Any) -> Wall:
     t = _table(prefix, value, WALL_KEYS)
     kind = _choice(f"{prefix}.kind", _required(t, prefix, "kind", f" ({', '.join(map(repr, WALL_KINDS))})"),
                    WALL_KINDS)
+    friction = _friction(prefix, kind, t)
     if kind != "moving":
-        extra = [k for k in t if k != "kind"]
+        extra = [k for k in t if k not in ("kind", "friction_deg")]
         if extra:
             raise SceneError(f"{prefix}.{extra[0]} is only allowed on kind 'moving' walls, "
                              f"but {prefix}.kind = {kind!r}; allowed keys in [{prefix}] for kind "
-                             f"{kind!r}: kind")
-        return Wall(kind=kind)
+                             f"{kind!r}: kind" + (", friction_deg" if kind == "no_slip" else ""))
+        return Wall(kind=kind, friction_deg=friction)
     speed = _finite(f"{prefix}.speed", _required(t, prefix, "speed", " (m/s) for a moving wall"), "m/s")
     direction = _vec3(f"{prefix}.direction", t.get("direction", (1.0, 0.0, 0.0)), "finite numbers")
     norm = math.sqrt(sum(c * c for c in direction))
@@ -178,7 +179,22 @@ def _wall(side: str, value: Any) -> Wall:
         period = _positive(f"{prefix}.period", _required(t, prefix, "period", why), "s")
     phase = _finite(f"{prefix}.phase", t.get("phase", 0.0), "s")
     return Wall(kind=kind, speed=speed, direction=direction, waveform=waveform,
-                period=period, phase=phase)
+                period=period, phase=phase, friction_deg=friction)
+
+
+def _friction(prefix: str, kind: str, t: dict) -> float | None:
+    """walls.SIDE.friction_deg: the Coulomb wall friction angle (deg) or None (no slip)."""
+    if "friction_deg" not in t:
+        return None
+    if kind not in ("no_slip", "moving"):
+        raise SceneError(f"{prefix}.friction_deg is only allowed on kind 'no_slip' or 'moving' "
+                         f"walls, but {prefix}.kind = {kind!r}")
+    value = t["friction_deg"]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SceneError(f"{prefix}.friction_deg = {value!r} must be a number in the allowed "
+                         "range (0, 90) deg (Coulomb wall friction angle phi_w)")
+    return _in_range(f"{prefix}.friction_deg", value, 0.0, 90.0, unit="deg",
+                     note=" (Coulomb wall friction angle phi_w)")
 
 
 def _walls(value: Any) -> Walls:

@@ -52,7 +52,21 @@ def face_weights(faces, s, out=None):
         out = [np.empty((3,) + face.shape[1:]) for face in faces]
     for a, face in enumerate(faces):
         _weights_into(face[0], face[1], float(s[a]), a, out[a])
+        if face.shape[0] > 2:
+            _stick_fraction_into(face[2], a, out[a])
     return out
+
+
+def _stick_fraction_into(r, a, out):
+    """Scale the tangential components' weights of the boundary faces normal to a by their
+    stick fraction r (1 except at friction walls: the wall factor there is ``2 r``)."""
+    for end in (0, -1):
+        rb = np.moveaxis(r, a, 0)[end]
+        if np.all(rb == 1.0):
+            continue
+        for c in range(3):
+            if c != a:
+                np.moveaxis(out[c], a, 0)[end] *= rb
 
 
 @numba.njit(cache=True, parallel=True)
@@ -120,7 +134,15 @@ def face_weights_numpy(faces, s):
     out = []
     for a, face in enumerate(faces):
         mu, kap = face[0], face[1]
-        out.append(np.stack([s[a] * (mu + kap + mu / 3.0 if a == c else mu) for c in range(3)]))
+        w = np.stack([s[a] * (mu + kap + mu / 3.0 if a == c else mu) for c in range(3)])
+        if face.shape[0] > 2:
+            # boundary faces only: r is 1 on every other face
+            edge = np.zeros(face.shape[1:], dtype=bool)
+            np.moveaxis(edge, a, 0)[[0, -1]] = True
+            for c in range(3):
+                if c != a:
+                    w[c] = np.where(edge, w[c] * face[2], w[c])
+        out.append(w)
     return out
 
 

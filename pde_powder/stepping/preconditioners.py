@@ -23,7 +23,9 @@ Boundary rows follow the ghost-cell rule of :mod:`pde_powder.physics.wall_rules`
 walls at rest: a ghost ``a * interior`` adds ``(1 - a) w / dx^2`` to the diagonal
 (:func:`~pde_powder.physics.wall_rules.diagonal_factors`: 2 for a ghost equal to minus the
 interior value, at no-slip walls and for the normal component at a free surface; 0 for a
-mirrored ghost, the tangential components at a free surface), and periodic axes wrap.
+mirrored ghost, the tangential components at a free surface; ``2 r`` for the tangential
+components at a friction face of stick fraction r, the frozen Robin row), and periodic
+axes wrap.
 """
 
 from __future__ import annotations
@@ -37,8 +39,16 @@ from .gauss_seidel import block_sgs, diagonal_from_weights, face_weights
 
 
 def _face_weight(faces, a: int, c: int) -> np.ndarray:
-    mu, kap = faces[a]
-    return mu + (kap + mu / 3.0 if a == c else 0.0)
+    """``w_a`` of component c on the faces normal to a; a tangential component's boundary
+    face counts its stick fraction r (row 2 of the face arrays: 1 except at friction
+    walls, where the ghost ``(1 - 2 r) v`` makes the wall factor ``2 r``)."""
+    mu, kap = faces[a][0], faces[a][1]
+    w = mu + (kap + mu / 3.0 if a == c else 0.0)
+    if a != c and len(faces[a]) > 2:
+        w = w.copy()
+        for end in (0, -1):
+            np.moveaxis(w, a, 0)[end] *= np.moveaxis(faces[a][2], a, 0)[end]
+    return w
 
 
 def compact_matrices(eps: np.ndarray, dx, faces, scale: float, bc_kind) -> list[sp.csr_matrix]:

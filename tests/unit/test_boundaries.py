@@ -7,6 +7,7 @@ from pde.grids.boundaries.local import BCBase
 
 from pde_powder.boundaries import WALL_BC_CLASSES, FreeSurfaceBC, MovingWallBC
 from pde_powder.physics import fv_kernel as K
+from pde_powder.physics.wall_rules import BC_PAR_SIZE
 
 
 def _grid():
@@ -48,7 +49,7 @@ def test_numpy_ghost_cells_match_kernel_ghost_cells():
     bcs.set_ghost_cells(full, args={"t": t})
 
     kind = np.zeros(6, dtype=np.int64)
-    par = np.zeros((6, 7))
+    par = np.zeros((6, BC_PAR_SIZE))
     for axis, pair in enumerate(bcs):
         for upper, bc in ((0, pair.low), (1, pair.high)):
             kind[2 * axis + upper], par[2 * axis + upper] = bc.kernel_code()

@@ -118,7 +118,7 @@ def test_packing_follows_the_registry():
 # ---------------------------------------------------------------------------
 # unknown codes raise in both backends and when the rate is built
 # ---------------------------------------------------------------------------
-@pytest.mark.parametrize("bad", [3, 7, -1])
+@pytest.mark.parametrize("bad", [4, 7, -1])
 def test_unknown_boundary_code_raises_in_both_backends(bad):
     state = _random_state(np.random.default_rng(8), (3, 4, 5))
     bc_kind, bc_par = _boundaries([WR.BC_WALL] * 6)
@@ -162,7 +162,7 @@ def test_unknown_boundary_code_raises_when_the_rate_is_built():
         pack_boundaries(bcs)
     data["z+"] = {"type": "free_surface"}
     kind, par = pack_boundaries(grid.get_boundary_conditions(data, rank=1))
-    assert list(kind) == [WR.BC_WALL] * 5 + [WR.BC_FREE_SURFACE] and par.shape == (6, 7)
+    assert list(kind) == [WR.BC_WALL] * 5 + [WR.BC_FREE_SURFACE] and par.shape == (6, WR.BC_PAR_SIZE)
 
 
 def test_one_sided_periodic_axis_is_refused():
