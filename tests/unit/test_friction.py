@@ -142,6 +142,33 @@ def test_friction_above_the_internal_limit_is_no_slip_to_the_last_bit(bcs):
         np.testing.assert_array_equal(a, b)
 
 
+def test_slipping_face_passes_exactly_tan_phi_w_times_the_face_pressure():
+    """The face flux (the traction the wall force adds up) of a slipping friction face is
+    tan(phi_w) P(eps of the cell next to it) in magnitude, of a sticking one at most that;
+    z_lo is a moving friction floor, the sides x are periodic."""
+    from pde_powder.physics.materials import material_pressure_np
+
+    rng = np.random.default_rng(12)
+    state = _random_state(rng, (4, 5, 6))
+    mat = _material(K.KIND_POWDER)
+    bc_kind, bc_par = _boundaries([P, P, W, W, R, F], tan_w=0.2)
+    shape = state.shape[1:]
+    fx, fy, fz = (np.empty((4, n0, n1, n2)) for n0, n1, n2 in
+                  ((shape[0] + 1,) + shape[1:], (shape[0], shape[1] + 1, shape[2]),
+                   shape[:2] + (shape[2] + 1,)))
+    K.face_fluxes(state, 0.3, DX, mat, bc_kind, bc_par, fx, fy, fz)
+    traction = np.hypot(fz[1, :, :, 0], fz[2, :, :, 0])
+    limit = 0.2 * material_pressure_np(state[0, :, :, 0], mat)
+    r = K.friction_faces_np(state, 0.3, DX, mat, bc_kind, bc_par)[4][2]
+    assert (r < 1).sum() > 5
+    # the edges with the moving y walls have a normal-velocity part: checked away from them
+    inner = np.zeros_like(r, dtype=bool)
+    inner[:, 1:-1] = True
+    np.testing.assert_allclose(traction[(r < 1) & inner], limit[(r < 1) & inner], rtol=1e-12)
+    np.testing.assert_allclose(traction[r < 1], limit[r < 1], rtol=1e-9)
+    assert np.all(traction[r == 1] <= limit[r == 1] * (1 + 1e-12))
+
+
 def test_friction_slips_below_the_limit():
     """Below the limit the same state gives another rate (the test above can fail)."""
     rng = np.random.default_rng(5)
