@@ -331,3 +331,15 @@ def test_sgs_weights_and_diagonal_with_friction_rows_match_the_compact_diagonal(
     diagonal_from_weights(eps, *w, wall_factors(bc_kind), periodic, diag)
     np.testing.assert_allclose(diag, compact_diagonal(eps, DX, faces, 1e-3, bc_kind),
                                rtol=1e-13)
+
+
+def test_explain_names_the_friction_walls():
+    from pde_powder.explain import explain
+    from pde_powder.simulation import Simulation
+
+    scene = load_scene("paper-box", _column('{kind="no_slip", friction_deg=20}')
+                       + ['run.stepper="runge-kutta"', "run.t_end=0.01", "run.save_every=0.01"])
+    text = explain(Simulation(scene, progress=False))
+    line = next(x for x in text.splitlines() if x.strip().startswith("z_lo"))
+    assert "Coulomb friction phi_w = 20 deg" in line and "tan 0.364" in line
+    assert "friction" not in next(x for x in text.splitlines() if x.strip().startswith("z_hi"))

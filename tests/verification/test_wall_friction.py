@@ -87,14 +87,17 @@ def test_friction_above_the_internal_limit_equals_no_slip_explicit():
 SEMI = ['material={kind="powder"}', 'run.stepper="semi-implicit"', "run.dt=2e-4"]
 
 
-def test_column_on_a_moving_floor_semi_implicit():
+@pytest.mark.parametrize("nonlinear", ["picard", "newton"])
+def test_column_on_a_moving_floor_semi_implicit(nonlinear):
     """As the explicit test, phi_w = 15 deg, with the Picard tolerance of the scene
     (1e-3): mean v_x within 1.5 % of V of the closed form while slipping, floor force /
-    weight within 3 % of tan(phi_w); mass to round-off."""
+    weight within 3 % of tan(phi_w); mass to round-off. Newton's tangent keeps the friction
+    rows frozen (viscous_ops), and converges to the same result."""
     phi_w = 15.0
     tan_w = math.tan(math.radians(phi_w))
     t_slip = V / (G * tan_w)
-    t, vmean, tf, floor, res, _ = _run(SEMI + [_floor(phi_w)], 0.064, 0.004)
+    t, vmean, tf, floor, res, _ = _run(SEMI + [_floor(phi_w), f'run.nonlinear="{nonlinear}"'],
+                                       0.064, 0.004)
     ref = friction_column_velocity(t, V, phi_w, 30.0, G)
     slipping = t <= 0.8 * t_slip
     assert slipping.sum() >= 5
