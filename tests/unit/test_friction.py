@@ -210,6 +210,15 @@ def test_friction_deg_only_on_no_slip_and_moving_walls():
     assert load_scene("paper-box", _column('{kind="no_slip"}')).walls.z_lo.friction_deg is None
 
 
+def test_friction_deg_survives_the_toml_round_trip():
+    from pde_powder.scene.toml_io import scene_from_toml, scene_to_toml
+
+    scene = load_scene("paper-box", _column('{kind="no_slip", friction_deg=20}'))
+    text = scene_to_toml(scene)
+    assert text.count("friction_deg") == 1
+    assert scene_from_toml(text) == scene
+
+
 def test_friction_wall_packs_the_friction_code_and_tan():
     from pde_powder.model import PowderFlowPDE, make_grid
 
