@@ -352,3 +352,23 @@ def test_explain_names_the_friction_walls():
     line = next(x for x in text.splitlines() if x.strip().startswith("z_lo"))
     assert "Coulomb friction phi_w = 20 deg" in line and "tan 0.364" in line
     assert "friction" not in next(x for x in text.splitlines() if x.strip().startswith("z_hi"))
+
+
+def test_reduced_variant_with_a_friction_floor_matches_the_numpy_twin():
+    """The column's variant (x, y one periodic cell each, v_y not evolved, Stokes flow)
+    with a moving friction floor against the twin with the same switches."""
+    from pde_powder.physics.rate_variants import RateTerms, specialised_rate
+
+    rng = np.random.default_rng(13)
+    state = _random_state(rng, (1, 1, 8))
+    state[2] = 0.0
+    bc_kind, bc_par = _boundaries([P, P, P, P, R, F], tan_w=0.2)
+    bc_par[4, :4] = [0.13, 1.0, 0.0, 0.0]
+    mat = _material(K.KIND_POWDER)
+    terms = RateTerms(powder=True, advection=False, axes=(False, False, True),
+                      periodic=(True, True, False), components=(True, False, True))
+    g = np.array([0.3, 0.0, -9.81])  # nothing drives v_y
+    got = specialised_rate(terms)(state, 0.3, DX, g, mat, bc_kind, bc_par)
+    ref = K.evolution_rate_np(state, 0.3, DX, g, mat, bc_kind, bc_par, advection=False)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    assert K.friction_faces_np(state, 0.3, DX, mat, bc_kind, bc_par)[4][2].min() < 1
