@@ -372,3 +372,54 @@ def test_reduced_variant_with_a_friction_floor_matches_the_numpy_twin():
     ref = K.evolution_rate_np(state, 0.3, DX, g, mat, bc_kind, bc_par, advection=False)
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
     assert K.friction_faces_np(state, 0.3, DX, mat, bc_kind, bc_par)[4][2].min() < 1
+
+
+def test_newton_tangent_freezes_the_friction_faces():
+    """face_tangents writes the (mu, kap, r) of face_viscosities and a zero flow direction
+    on friction faces, so the tangent there is the frozen Robin operator."""
+    from pde_powder.physics import viscous_ops as V
+
+    rng = np.random.default_rng(14)
+    state = _random_state(rng)
+    bc_kind, bc_par = _boundaries(FRICTION_CASES[0], tan_w=0.2)
+    mat = _material(K.KIND_POWDER)
+    a, b = V.face_arrays(state.shape[1:]), V.face_arrays(state.shape[1:])
+    tangents = V.tangent_arrays(state.shape[1:])
+    V.face_viscosities(state, 0.3, DX, mat, bc_kind, bc_par, *a)
+    V.face_tangents(state, 0.3, DX, mat, bc_kind, bc_par, *b, *tangents)
+    for fa, fb in zip(a, b):
+        np.testing.assert_array_equal(fa, fb)
+    for side in range(6):
+        if bc_kind[side] == R:
+            ax = side // 2
+            end = np.moveaxis(tangents[ax], 1 + ax, 1)[:, -1 if side % 2 else 0]
+            assert np.all(end == 0.0)
+            assert np.moveaxis(a[ax][2], ax, 0)[-1 if side % 2 else 0].min() < 1
+    assert np.abs(tangents[1]).max() > 0  # the other faces keep their flow direction
+
+
+def test_pypde_operators_of_a_friction_wall_warn_and_apply_the_stick_limit():
+    import warnings
+
+    import pde
+
+    from pde_powder.boundaries import MovingWallBC
+
+    grid = pde.CartesianGrid([(0, 1), (0, 1), (0, 1)], [2, 3, 4])
+    bc = MovingWallBC(grid, 2, False, speed=0.1, waveform="constant", friction_deg=20.0)
+    kind, par = bc.kernel_code()
+    assert kind == R and par[WR.PAR_TAN_PHI_W] == pytest.approx(math.tan(math.radians(20)))
+    plain = MovingWallBC(grid, 2, False, speed=0.1, waveform="constant")
+    assert plain.kernel_code()[0] == W
+    rng = np.random.default_rng(15)
+    full = rng.standard_normal((3, 4, 5, 6))
+    ref = full.copy()
+    plain.set_ghost_cells(ref)
+    with pytest.warns(UserWarning, match="stick limit"):
+        bc.set_ghost_cells(full)
+    np.testing.assert_array_equal(full, ref)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert bc.copy() == bc and bc.copy().friction_deg == 20.0
+    with pytest.raises(ValueError, match="friction_deg"):
+        MovingWallBC(grid, 2, False, speed=0.1, waveform="constant", friction_deg=90.0)
