@@ -130,7 +130,8 @@ def allowed_codes() -> dict[int, str]:
 def check_boundary_codes(bc_kind, bc_par=None, names=("x-", "x+", "y-", "y+", "z-", "z+")
                          ) -> None:
     """Raise ValueError unless every side code is periodic or a registered kind, both sides
-    of an axis are periodic or neither, and ``bc_par`` (if given) is (6, BC_PAR_SIZE); ``names``: how
+    of an axis are periodic or neither, and ``bc_par`` (if given) is (6, BC_PAR_SIZE) with a
+    finite tan(phi_w) > 0 on every friction side; ``names``: how
     the messages call the six sides."""
     codes = allowed_codes()
     bc_kind = np.asarray(bc_kind)
@@ -148,6 +149,12 @@ def check_boundary_codes(bc_kind, bc_par=None, names=("x-", "x+", "y-", "y+", "z
                              f"neither, got codes {lo}, {hi}")
     if bc_par is not None and np.shape(bc_par) != (6, BC_PAR_SIZE):
         raise ValueError(f"bc_par must have shape (6, {BC_PAR_SIZE}), got {np.shape(bc_par)}")
+    for side, code in enumerate(bc_kind.tolist()):
+        if bc_par is not None and code == BC_FRICTION:
+            tan_w = float(bc_par[side][PAR_TAN_PHI_W])
+            if not (math.isfinite(tan_w) and tan_w > 0.0):
+                raise ValueError(f"{names[side]}: tan(phi_w) = {tan_w!r} (bc_par[{side}, "
+                                 f"{PAR_TAN_PHI_W}]) of a friction side must be finite and > 0")
 
 
 def diagonal_factors(bc_kind) -> np.ndarray:

@@ -184,6 +184,11 @@ def test_friction_slips_below_the_limit():
 def test_unknown_boundary_code_is_rejected_when_the_rate_is_built():
     with pytest.raises(ValueError, match="not registered"):
         WR.check_boundary_codes([W, W, W, W, W, 7])
+    bc_kind, bc_par = _boundaries([W, W, W, W, R, F], tan_w=0.0)
+    with pytest.raises(ValueError, match=r"z-: tan\(phi_w\) = 0.0"):
+        WR.check_boundary_codes(bc_kind, bc_par)
+    bc_par[4, WR.PAR_TAN_PHI_W] = 0.3
+    WR.check_boundary_codes(bc_kind, bc_par)
 
 
 def _column(z_lo: str):
