@@ -163,6 +163,8 @@ class Wall:
     (s; None for a constant waveform) and phase (s). Non-moving walls keep
     these fields None. stick_layer: True on a moving or no_slip wall whose first
     cell layer carries the wall velocity (physics/stick_layer.py); None = no layer.
+    friction_deg: Coulomb wall friction angle phi_w (deg, 0 < phi_w < 90) of a
+    "no_slip" or "moving" wall; None: no slip.
     """
 
     kind: str = "no_slip"
@@ -172,6 +174,7 @@ class Wall:
     period: float | None = None
     phase: float | None = None
     stick_layer: bool | None = None
+    friction_deg: float | None = None
 
     @property
     def moving(self) -> bool:
