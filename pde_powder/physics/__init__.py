@@ -6,7 +6,8 @@ Compiled kernels are cached on disk. numba keys its cache on the file of the
 cached function only, so a change in an inlined helper in another file would
 load a stale kernel; the cache therefore lives in a folder named by a hash of
 all sources of this package (``~/.cache/pde_powder/numba-<hash>``, or under
-``$PDE_POWDER_CACHE``), unless ``NUMBA_CACHE_DIR`` is set by the user.
+``$PDE_POWDER_CACHE``), unless ``NUMBA_CACHE_DIR`` is set by the user. Processes that
+share the folder take turns per kernel (:mod:`.cache_lock`).
 """
 
 import hashlib
@@ -35,3 +36,7 @@ def configure_numba_cache() -> None:
 
 
 configure_numba_cache()
+
+from . import cache_lock  # noqa: E402 - after the cache folder is set
+
+cache_lock.install()

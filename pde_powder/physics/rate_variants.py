@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numba
 
+from . import cache_lock
 from .materials import KIND_NEWTONIAN, KIND_POWDER
 
 TEMPLATE = Path(__file__).with_name("fv_reduced.py")
@@ -135,7 +136,8 @@ def variant_module(terms: RateTerms):
         return _LOADED[key]
     name = "fv_rate_" + key.replace("-", "_")
     path = variants_dir() / f"{name}.py"
-    _write_if_changed(path, render_variant(terms))
+    with cache_lock.held(f"{path}.lock"):  # a second writer would change its time stamp
+        _write_if_changed(path, render_variant(terms))
     spec = importlib.util.spec_from_file_location(f"pde_powder_variant_{name}", path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module
