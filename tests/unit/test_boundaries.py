@@ -65,9 +65,9 @@ def test_numpy_ghost_cells_match_kernel_ghost_cells():
             np.testing.assert_allclose(full[tuple(idx)], pad[1:][tuple(idx)], atol=1e-15)
 
 
-@pytest.mark.parametrize("t", [0.2, 1.1])
-def test_compiled_virtual_points_match_numpy_ghost_cells(t):
-    """py-pde's numba ghost-cell setter (our make_virtual_point_evaluator) == numpy path."""
+def test_compiled_virtual_points_match_numpy_ghost_cells():
+    """py-pde's numba ghost-cell setter (our make_virtual_point_evaluator) == numpy path,
+    at t = 0.2 s and 1.1 s (both half periods of the square wave), from one compile."""
     import numba
     from numba.typed import Dict
 
@@ -75,10 +75,6 @@ def test_compiled_virtual_points_match_numpy_ghost_cells(t):
     rng = np.random.default_rng(1)
     v = pde.VectorField(grid, rng.standard_normal((3,) + grid.shape))
     bcs = grid.get_boundary_conditions(BC_DATA, rank=1)
-    full = np.zeros((3,) + tuple(n + 2 for n in grid.shape))
-    full[:, 1:-1, 1:-1, 1:-1] = v.data
-    full2 = full.copy()
-    bcs.set_ghost_cells(full, args={"t": t})
     setter = pde.backends.get_backend("numba").make_ghost_cell_setter(bcs)
 
     @numba.njit
@@ -87,14 +83,23 @@ def test_compiled_virtual_points_match_numpy_ghost_cells(t):
         args["t"] = t
         setter(arr, args=args)
 
-    fill(full2, t)
-    inner = slice(1, -1)
-    for axis in range(3):
-        for g in (0, -1):
-            idx = [slice(None), inner, inner, inner]
-            idx[1 + axis] = g
-            np.testing.assert_allclose(full2[tuple(idx)], full[tuple(idx)], atol=1e-15)
-    assert np.abs(full[:, 1:-1, 0, 1:-1]).max() > 0  # moving wall ghosts are non-trivial
+    walls = []
+    for t in (0.2, 1.1):
+        full = np.zeros((3,) + tuple(n + 2 for n in grid.shape))
+        full[:, 1:-1, 1:-1, 1:-1] = v.data
+        full2 = full.copy()
+        bcs.set_ghost_cells(full, args={"t": t})
+        fill(full2, t)
+        inner = slice(1, -1)
+        for axis in range(3):
+            for g in (0, -1):
+                idx = [slice(None), inner, inner, inner]
+                idx[1 + axis] = g
+                np.testing.assert_allclose(full2[tuple(idx)], full[tuple(idx)], atol=1e-15,
+                                           err_msg=f"t = {t}, axis {axis}, side {g}")
+        assert np.abs(full[:, 1:-1, 0, 1:-1]).max() > 0  # moving wall ghosts are non-trivial
+        walls.append(full[:, 1:-1, 0, 1:-1])
+    assert not np.allclose(walls[0], walls[1])  # the two times see opposite wall speeds
 
 
 def test_moving_wall_rejects_bad_parameters():
