@@ -107,8 +107,14 @@ def test_layering_physics_imports_no_io_or_pde():
 
 def test_py_pde_numba_backend_uses_our_compiled_rate():
     """run.backend = "numba" goes through PowderFlowPDE.make_evolution_rate (py-pde jit
-    stepper) and gives the same states as the Python loop around the same kernel."""
-    over = ["grid.cells=[1,32,1]", "run.t_end=0.11"]
+    stepper) and gives the same states as the Python loop around the same kernel.
+
+    With the Euler stepper: py-pde compiles its whole stepper around the rate on every run
+    (closures cannot be cached), and its Runge-Kutta stepper, with four calls of the rate,
+    took 5-9 times as long to compile on the 2-core VM (about 400 s against 43 s under
+    load); what is checked here is the rate that py-pde calls, which is the same for every
+    stepper."""
+    over = ["grid.cells=[1,32,1]", "run.t_end=0.11", 'run.stepper="euler"']
     a = Simulation(load_scene("plates", over + ["run.backend=\"numba\""]), progress=False).run()
     b = Simulation(load_scene("plates", over + ["run.backend=\"numpy\""]), progress=False).run()
     assert a.info["solver"]["backend"]["name"] == "numba"
