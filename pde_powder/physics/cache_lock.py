@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import warnings
 
 from numba.core import dispatcher, sigutils
 
@@ -75,8 +76,17 @@ def install() -> None:
         path = lock_path(self)
         if path is None or tuple(sigutils.normalize_signature(sig)[0]) in self.overloads:
             return original(self, sig)
-        with dispatcher.global_compiler_lock, held(path):
-            return original(self, sig)
+        with dispatcher.global_compiler_lock:
+            try:
+                lock = held(path).__enter__()
+            except OSError as exc:  # e.g. a read-only cache folder: numba copes with that
+                warnings.warn(f"numba cache lock {path} not available ({exc}); compiling "
+                              "without it", RuntimeWarning, stacklevel=2)
+                return original(self, sig)
+            try:
+                return original(self, sig)
+            finally:
+                lock.__exit__(None, None, None)
 
     compile._pde_powder_locked = True
     compile.__doc__ = original.__doc__

@@ -13,7 +13,7 @@ from pathlib import Path
 import numba
 import pytest
 
-import pde_powder.physics  # noqa: F401  (sets numba's cache folder)
+import pde_powder.physics  # sets numba's cache folder
 
 ROOT = Path(__file__).resolve().parents[2]
 PRINT_DIR = "import pde_powder.physics, numba; print(numba.config.CACHE_DIR)"
@@ -90,3 +90,24 @@ def test_a_kernel_compiled_elsewhere_is_waited_for_and_loaded(tmp_path, monkeypa
     assert waiter.returncode == 0
     misses, hits = map(int, out.split())
     assert (misses, hits) == (0, 1)
+
+
+def test_a_lock_that_cannot_be_taken_warns_and_compiles_without_it(tmp_path, monkeypatch):
+    from pde_powder.physics import cache_lock
+
+    (tmp_path / "kernel_without_lock.py").write_text(KERNEL)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "kernel_without_lock", raising=False)
+    saved = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = str(tmp_path / "cache")
+    try:
+        mod = importlib.import_module("kernel_without_lock")
+    finally:
+        numba.config.CACHE_DIR = saved
+
+    def refuse(path):
+        raise PermissionError(13, "Permission denied", path)
+
+    monkeypatch.setattr(cache_lock, "held", refuse)
+    with pytest.warns(RuntimeWarning, match="cache lock .* not available"):
+        assert mod.f(3) == 7
