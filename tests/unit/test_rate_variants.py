@@ -38,8 +38,18 @@ def _close(a, b):
     np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
 
 
-@pytest.mark.parametrize("kind", [NEWTONIAN, POWDER])
-@pytest.mark.parametrize("bcs", BC_CASES)
+# Each all-terms variant is its own compile (material and periodic axes are compile-time
+# constants). The material switch acts in the pressure law and viscosities, the periodic
+# switches in the ghost fill and the wall masking of the fluxes, so each value of each
+# switch is covered once, in 4 cases rather than the 8 of the full product: each periodic
+# pattern of BC_CASES once, each material twice.
+ALL_TERMS_CASES = [(POWDER, BC_CASES[0]), (NEWTONIAN, BC_CASES[1]), (POWDER, BC_CASES[2]),
+                   (NEWTONIAN, BC_CASES[3])]
+
+
+@pytest.mark.parametrize("kind, bcs", ALL_TERMS_CASES,
+                         ids=["powder-device", "newtonian-plates", "powder-periodic",
+                              "newtonian-mixed"])
 def test_all_terms_variant_is_bit_identical_to_the_full_kernel(kind, bcs):
     """With every switch on, the variant is the full kernel (same expression order)."""
     rng = np.random.default_rng(11)
