@@ -82,6 +82,11 @@ MU_CAP = 100.0
 #: near the lid, where eps < eps_min and P = 0, only a low viscosity lets the powder flow
 #: back; with mu_cap = 0.5 or none the upstream top cell empties by t = 0.03-0.09 s
 MU_CAP_STICK, GDOT_MIN_STICK = 0.05, 1.0
+#: the stepper of the capped stick layer: RK4 at 0.4 of its automatic (acoustic) step; the
+#: adaptive semi-implicit stepper stops with the layer just after the first switch (4 mm:
+#: step below dt_min at t = 0.95 s with an error estimate of 2e-13, so not the error
+#: control), RK4 at 2.5e-4 s passes it with eps >= 0.1
+STICK_STEPPER = ['run.stepper="runge-kutta"', "run.adaptive=false", "run.cfl=0.2"]
 #: gdot_min at which P sin^2(phi) / gdot_min meets the cap at the floor pressure (about
 #: 400 Pa): the still bulk then has a viscosity proportional to P, so growing with depth
 GDOT_MIN_PRESSURE = 1.0
@@ -107,8 +112,9 @@ VARIANTS: dict[str, dict] = {
                     "carries the wall velocity (the paper's assumption)"},
     "stick-layer-capped": {
         "overrides": [*STICK, f"material.mu_cap={MU_CAP_STICK!r}",
-                      f"material.gdot_min={GDOT_MIN_STICK!r}"],
-        "note": "stick layer with the cap and strain-rate floor with which it runs"},
+                      f"material.gdot_min={GDOT_MIN_STICK!r}", *STICK_STEPPER],
+        "note": "stick layer with the cap and strain-rate floor with which it runs, stepped "
+                "explicitly as the paper's scheme"},
     **{f"friction-{d}": {"overrides": _friction(float(d)),
                          "note": f"Coulomb moving walls, phi_w = {d} deg; static walls no slip"}
        for d in (15, 25, 40)},
