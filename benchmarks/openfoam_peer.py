@@ -34,6 +34,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from benchmarks import openfoam_case as foam
@@ -109,8 +110,10 @@ def _ours(grid, t_end, dt, times, repeats, work: Path) -> tuple[dict, dict]:
         walls = []
         for _ in range(repeats):
             sim = Simulation(scene, output=out, progress=False, overwrite=True)
-            sim.threads = cores
+            # numba cannot start more threads than NUMBA_NUM_THREADS (1 in the tests)
+            sim.threads = min(cores, numba.config.NUMBA_NUM_THREADS)
             walls.append(sim.run().wall_time)
+        rec[f"threads_{cores}"] = sim.threads
         rec[f"wall_s_{cores}"] = statistics.median(walls)
         rec[f"wall_repeats_{cores}"] = walls
     return rec, velocities
