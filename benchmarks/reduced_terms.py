@@ -30,7 +30,9 @@ Start-up (``startup``): two fresh interpreters in a row with an empty cache fold
 (``PDE_POWDER_CACHE`` set to a temporary directory), each importing pde_powder,
 building the Simulation of the scene and evaluating its rate once; ``first_s`` and
 ``second_s`` are the wall times of that sequence inside each interpreter, so their
-difference is the compile time that the cache saves.
+difference is the compile time that the cache saves. With ``--tiny`` the two interpreters
+use the cache folder already in use (``cache_base()``), so they only check that the
+start-up sequence runs.
 
 Writes ``reduced_terms.json`` and ``reduced_terms.png`` into ``out_dir`` and prints
 the table.
@@ -52,6 +54,7 @@ import numpy as np
 
 from benchmarks._common import finish
 from benchmarks.stepper_comparison import machine_info
+from pde_powder.physics import cache_base
 from pde_powder.physics import fv_kernel as K
 from pde_powder.physics.rate_variants import specialised_rate
 from pde_powder.scene import load_scene
@@ -304,9 +307,15 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
     finally:
         numba.set_num_threads(threads)
     startup = []
-    with tempfile.TemporaryDirectory(prefix="pde_powder_cache_") as cache_dir:
-        for scene, overrides in (STARTUP_TINY if tiny else STARTUP_CASES).items():
-            startup.append(bench_startup(scene, overrides, cache_dir))
+    if tiny:
+        # the smoke test runs the start-up code against the cache the tests already fill:
+        # an empty folder would compile every kernel of the scene again (about a minute)
+        for scene, overrides in STARTUP_TINY.items():
+            startup.append(bench_startup(scene, overrides, cache_base()))
+    else:
+        with tempfile.TemporaryDirectory(prefix="pde_powder_cache_") as cache_dir:
+            for scene, overrides in STARTUP_CASES.items():
+                startup.append(bench_startup(scene, overrides, cache_dir))
     results = {"benchmark": "reduced_terms", "tiny": bool(tiny), "machine": machine_info(),
                "settings": {"repeats": repeats, "seconds_per_repeat": target_s,
                             "numba_threads": 1, "clock": "process CPU time",
