@@ -180,7 +180,8 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
                                       / min(res["openfoam"][f"wall_s_{c}"] for c in CORES))
             # keep the serial case beside the JSON: its input files (and, tiny, the
             # written times too, for the tests to read)
-            keep = None if tiny else shutil.ignore_patterns("[1-9]*", "0.*", "polyMesh")
+            keep = None if tiny else shutil.ignore_patterns("[1-9]*", "0.*", "polyMesh",
+                                                            "log.*")
             shutil.rmtree(out_dir / CASE_DIR, ignore_errors=True)
             shutil.copytree(work / f"{CASE_DIR}_1", out_dir / CASE_DIR, ignore=keep)
         else:
