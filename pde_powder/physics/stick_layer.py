@@ -101,28 +101,43 @@ def pack_layers(on, bc_par) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def impose_velocity(data, cells, spar, t):
-    """Set the velocity (rows 1..3 of ``data``, (4, nx, ny, nz)) of every layer cell to
-    its wall's velocity just after ``t`` (s), in place; returns ``data``."""
+def _impose(out, cells, spar, t, rate):
+    # rows 1..3 of every layer cell: speed s direction (rate False: s just after t, m/s) or
+    # speed ds/dt direction (rate True, m/s^2)
     for m in range(cells.shape[0]):
         i, j, k, side = cells[m, 0], cells[m, 1], cells[m, 2], cells[m, 3]
         p = spar[side]
-        s = waveform_after(int(p[4]), t, p[5], p[6])
+        if rate:
+            s = waveform_rate(int(p[4]), t, p[5], p[6])
+        else:
+            s = waveform_after(int(p[4]), t, p[5], p[6])
         for c in range(3):
-            data[1 + c, i, j, k] = p[0] * s * p[1 + c]
-    return data
+            out[1 + c, i, j, k] = p[0] * s * p[1 + c]
+    return out
 
 
-def impose_velocity_np(data, cells, spar, t):
-    """Numpy twin of :func:`impose_velocity`."""
+def _impose_np(out, cells, spar, t, rate):
     i, j, k, side = cells.T
     for sd in np.unique(side):
         sel = side == sd
         p = spar[sd]
-        s = float(waveform_after_np(int(p[4]), t, p[5], p[6]))
+        wave = waveform_rate_np if rate else waveform_after_np
+        s = float(wave(int(p[4]), t, p[5], p[6]))
         for c in range(3):
-            data[1 + c, i[sel], j[sel], k[sel]] = p[0] * s * p[1 + c]
-    return data
+            out[1 + c, i[sel], j[sel], k[sel]] = p[0] * s * p[1 + c]
+    return out
+
+
+@numba.njit(cache=True)
+def impose_velocity(data, cells, spar, t):
+    """Set the velocity (rows 1..3 of ``data``, (4, nx, ny, nz)) of every layer cell to
+    its wall's velocity just after ``t`` (s), in place; returns ``data``."""
+    return _impose(data, cells, spar, t, False)
+
+
+def impose_velocity_np(data, cells, spar, t):
+    """Numpy twin of :func:`impose_velocity`."""
+    return _impose_np(data, cells, spar, t, False)
 
 
 @numba.njit(cache=True)
@@ -130,25 +145,12 @@ def impose_rate(rate, cells, spar, t):
     """Set the velocity rate (rows 1..3 of ``rate``) of every layer cell to its wall's
     acceleration speed ds/dt direction (m/s^2) at ``t`` (s), in place; returns ``rate``.
     The rate of eps (row 0) is kept: continuity still moves the layer's eps."""
-    for m in range(cells.shape[0]):
-        i, j, k, side = cells[m, 0], cells[m, 1], cells[m, 2], cells[m, 3]
-        p = spar[side]
-        ds = waveform_rate(int(p[4]), t, p[5], p[6])
-        for c in range(3):
-            rate[1 + c, i, j, k] = p[0] * ds * p[1 + c]
-    return rate
+    return _impose(rate, cells, spar, t, True)
 
 
 def impose_rate_np(rate, cells, spar, t):
     """Numpy twin of :func:`impose_rate`."""
-    i, j, k, side = cells.T
-    for sd in np.unique(side):
-        sel = side == sd
-        p = spar[sd]
-        ds = float(waveform_rate_np(int(p[4]), t, p[5], p[6]))
-        for c in range(3):
-            rate[1 + c, i[sel], j[sel], k[sel]] = p[0] * ds * p[1 + c]
-    return rate
+    return _impose_np(rate, cells, spar, t, True)
 
 
 @numba.njit(cache=True)
