@@ -201,13 +201,8 @@ def friction_faces(flat, pcell, shape, inv_dx, mat, bc_kind, bc_par, t, w, a):
                     i, j, k = p, q, f_idx
                 L = (i + o0) * st0 + (j + o1) * st1 + (k + o2)
                 R = L + sa
-                _gradient(flat, L, R, a, strides, inv_dx, grad)
-                divv = grad[0, 0] + grad[1, 1] + grad[2, 2]
-                p_f = 0.5 * (pcell[L] + pcell[R])
-                mu, kap = material_viscosities(
-                    kind, grad[0, 0], grad[1, 1], grad[2, 2], 0.5 * (grad[0, 1] + grad[1, 0]),
-                    0.5 * (grad[1, 2] + grad[2, 1]), 0.5 * (grad[0, 2] + grad[2, 0]), divv,
-                    p_f, mat)
+                _, _, mu, kap = _face_state(flat, pcell, L, R, a, strides, inv_dx, grad,
+                                            kind, mat)
                 inner = L if upper else R
                 # the tangential traction at stick fraction r is -(A + r B) (wall_rules)
                 m = (-2.0 if upper else 2.0) * mu * inv_dx[a]
@@ -242,6 +237,20 @@ def _gradient(flat, L, R, a, strides, inv_dx, grad):
                         flat[1 + c, R - sb], flat[1 + c, R + sb], inv_dx[b])
 
 
+@numba.njit(inline="always", cache=True)
+def _face_state(flat, pcell, L, R, a, strides, inv_dx, grad, kind, mat):
+    """The state of the face between flat cells L and R (normal a), the one rule of the
+    face loop and the friction pre-pass: fills ``grad`` (:func:`_gradient`) and returns
+    (div v (1/s), face pressure (Pa), mu, kap (Pa s))."""
+    _gradient(flat, L, R, a, strides, inv_dx, grad)
+    divv = grad[0, 0] + grad[1, 1] + grad[2, 2]
+    p_f = 0.5 * (pcell[L] + pcell[R])
+    mu, kap = material_viscosities(
+        kind, grad[0, 0], grad[1, 1], grad[2, 2], 0.5 * (grad[0, 1] + grad[1, 0]),
+        0.5 * (grad[1, 2] + grad[2, 1]), 0.5 * (grad[0, 2] + grad[2, 0]), divv, p_f, mat)
+    return divv, p_f, mu, kap
+
+
 @numba.njit(cache=True, parallel=True)
 def _faces_along(a, flat, pcell, shape, inv_dx, mat, bc_kind, flux, w):
     """Fluxes through the faces normal to axis ``a`` into ``flux`` (4, nf0, nf1, nf2):
@@ -272,13 +281,8 @@ def _faces_along(a, flat, pcell, shape, inv_dx, mat, bc_kind, flux, w):
                 R = L + sa
                 f_idx = i if a == 0 else (j if a == 1 else k)
                 boundary = wall and (f_idx == 0 or f_idx == n_a)
-                _gradient(flat, L, R, a, strides, inv_dx, grad)
-                divv = grad[0, 0] + grad[1, 1] + grad[2, 2]
-                p_f = 0.5 * (pcell[L] + pcell[R])
-                mu, kap = material_viscosities(
-                    kind, grad[0, 0], grad[1, 1], grad[2, 2], 0.5 * (grad[0, 1] + grad[1, 0]),
-                    0.5 * (grad[1, 2] + grad[2, 1]), 0.5 * (grad[0, 2] + grad[2, 0]), divv,
-                    p_f, mat)
+                divv, p_f, mu, kap = _face_state(flat, pcell, L, R, a, strides, inv_dx, grad,
+                                                 kind, mat)
                 if boundary and ((fric_lo and f_idx == 0) or (fric_hi and f_idx == n_a)):
                     mu = w[0, i, j, k]
                     kap = w[1, i, j, k]
