@@ -73,13 +73,16 @@ def common_step(grid) -> tuple[float, float]:
 def stored_velocities(path: Path, times) -> dict[float, np.ndarray]:
     """time (s) -> stored velocity (3, nx, ny, nz) (m/s) of our output at each of ``times``."""
     storage = read_output(path)
-    stored = np.asarray(storage.times)
-    out = {}
-    for t in times:
-        i = int(np.argmin(np.abs(stored - t)))
-        if abs(stored[i] - t) > 1e-9:
-            raise RuntimeError(f"no stored state at t = {t} s in {path}")
-        out[t] = np.array(storage[i].data[1:4])
+    try:
+        stored = np.asarray(storage.times)
+        out = {}
+        for t in times:
+            i = int(np.argmin(np.abs(stored - t)))
+            if abs(stored[i] - t) > 1e-9:
+                raise RuntimeError(f"no stored state at t = {t} s in {path}")
+            out[t] = np.array(storage[i].data[1:4])
+    finally:
+        storage.close()
     return out
 
 

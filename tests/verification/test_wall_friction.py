@@ -45,6 +45,21 @@ def _run(options, t_end, every):
     return t, vmean, np.array(wf.times), floor, res, storage
 
 
+def _check_slipping(t, vmean, tf, floor, phi_w, t_slip, *, n_min, v_atol, f_rtol):
+    """While the column slips: mean v_x against the closed form min(g tan(phi_w) t, V)
+    (to ``v_atol`` V, at least ``n_min`` stored times) and the floor force over the weight
+    against tan(phi_w) (to ``f_rtol``, away from the start and the catch-up); returns the
+    mask of the tracker times used for the force."""
+    ref = friction_column_velocity(t, V, phi_w, 30.0, G)
+    slipping = t <= 0.8 * t_slip
+    assert slipping.sum() >= n_min
+    np.testing.assert_allclose(vmean[slipping], ref[slipping], atol=v_atol * V)
+    mid = (tf > 0.2 * t_slip) & (tf <= 0.8 * t_slip)
+    assert mid.sum() >= 4
+    np.testing.assert_allclose(floor[mid, 0], math.tan(math.radians(phi_w)), rtol=f_rtol)
+    return mid
+
+
 @pytest.mark.parametrize("phi_w, t_end", [(10.0, 0.095), (15.0, 0.065)])
 def test_column_on_a_moving_floor_explicit(phi_w, t_end):
     """Mass-mean v_x within 1 % of V of min(g tan(phi_w) t, V) while the floor slips
@@ -57,13 +72,8 @@ def test_column_on_a_moving_floor_explicit(phi_w, t_end):
     t_slip = V / a
     t, vmean, tf, floor, res, _ = _run(EXPLICIT + ["run.dt=2e-5", _floor(phi_w)], t_end,
                                        0.005)
-    ref = friction_column_velocity(t, V, phi_w, 30.0, G)
-    slipping = t <= 0.8 * t_slip
-    assert slipping.sum() >= 6
-    np.testing.assert_allclose(vmean[slipping], ref[slipping], atol=0.01 * V)
-    mid = (tf > 0.2 * t_slip) & (tf <= 0.8 * t_slip)
-    assert mid.sum() >= 4
-    np.testing.assert_allclose(floor[mid, 0], tan_w, rtol=0.02)
+    mid = _check_slipping(t, vmean, tf, floor, phi_w, t_slip, n_min=6, v_atol=0.01,
+                          f_rtol=0.02)
     np.testing.assert_allclose(floor[mid, 0] / floor[mid, 1], tan_w, rtol=0.015)
     assert abs(res.trackers["mass_drift"].values[-1]) < 1e-12
     # the floor has caught up: the column approaches V and the friction drops
@@ -98,13 +108,7 @@ def test_column_on_a_moving_floor_semi_implicit(nonlinear):
     t_slip = V / (G * tan_w)
     t, vmean, tf, floor, res, _ = _run(SEMI + [_floor(phi_w), f'run.nonlinear="{nonlinear}"'],
                                        0.064, 0.004)
-    ref = friction_column_velocity(t, V, phi_w, 30.0, G)
-    slipping = t <= 0.8 * t_slip
-    assert slipping.sum() >= 5
-    np.testing.assert_allclose(vmean[slipping], ref[slipping], atol=0.015 * V)
-    mid = (tf > 0.2 * t_slip) & (tf <= 0.8 * t_slip)
-    assert mid.sum() >= 4
-    np.testing.assert_allclose(floor[mid, 0], tan_w, rtol=0.03)
+    _check_slipping(t, vmean, tf, floor, phi_w, t_slip, n_min=5, v_atol=0.015, f_rtol=0.03)
     assert abs(res.trackers["mass_drift"].values[-1]) < 1e-12
     assert vmean[-1] > 0.97 * V
 
