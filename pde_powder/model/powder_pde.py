@@ -16,13 +16,11 @@ nothing here hard-codes which wall moves.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numba
 import numpy as np
-import pde
-from pde import CartesianGrid, FieldCollection, ScalarField, VectorField
+from pde import CartesianGrid, FieldCollection
 from pde.pdes.base import PDEBase
 
 from ..boundaries import bc_data_for_wall
@@ -31,7 +29,7 @@ from ..physics import fv_kernel as K
 from ..physics import materials, wall_rules
 from ..physics import stick_layer as S
 from ..physics.rate_variants import RateTerms, specialised_rate
-from ..physics.rheology import dpressure_deps_np, frictional_viscosities_np
+from . import limits
 
 SIDES = ("x_lo", "x_hi", "y_lo", "y_hi", "z_lo", "z_hi")
 PYPDE_SIDE = {"x_lo": "x-", "x_hi": "x+", "y_lo": "y-", "y_hi": "y+", "z_lo": "z-", "z_hi": "z+"}
@@ -348,44 +346,12 @@ class PowderFlowPDE(PDEBase):
 
     def pressure_stiffness(self, eps: np.ndarray) -> np.ndarray:
         """dP/deps (Pa) of the material at the volume fractions ``eps``."""
-        m = self.material
-        if m.kind == "powder":
-            return dpressure_deps_np(eps, m.Fr, m.eps_min, m.eps_max, m.eta, m.p, m.delta)
-        return np.full_like(eps, m.rho_s * m.sound_speed**2 / m.eps0)
+        return limits.pressure_stiffness(self.material, eps)
 
     def stability_limits(self, state: FieldCollection, t: float = 0.0) -> dict[str, float]:
-        """Explicit step limits (s): advective, acoustic and viscous.
-
-        - advective: 1 / max sum_a |v_a| / dx_a
-        - acoustic: 1 / max (c sqrt(sum_a 1/dx_a^2) + sum_a |v_a|/dx_a), c = sqrt(P'(eps)/rho_s)
-        - viscous: min rho / (2 (kap + 4/3 mu) sum_a 1/dx_a^2) over faces (forward-Euler
-          bound of the diffusion operator); only axes with more than one cell count.
-        """
-        grid = state.grid
-        dx = np.array(grid.discretization)
-        active = np.array([n > 1 for n in grid.shape])
-        inv_dx = np.where(active, 1.0 / dx, 0.0)
-        inv2 = float(np.sum(inv_dx**2))
-        eps = state.data[0]
-        v = state.data[1:]
-        adv_rate = np.max(sum(np.abs(v[a]) * inv_dx[a] for a in range(3)))
-        m = self.material
-        dp = self.pressure_stiffness(eps)
-        c = np.sqrt(np.maximum(dp, 0.0) / m.rho_s)
-        ac_rate = np.max(c * math.sqrt(inv2) + sum(np.abs(v[a]) * inv_dx[a] for a in range(3)))
-        # viscous: largest (kap + 4/3 mu)/rho over faces
-        if m.kind == "powder":
-            rho_min = m.rho_s * float(eps.min())
-            nu_max = max(float(np.max(kap + 4.0 / 3.0 * mu))
-                         for mu, kap in self.face_viscosities(state, t)) / rho_min
-        else:
-            nu_max = 4.0 / 3.0 * m.mu / (m.rho_s * float(eps.min()))
-        limits = {
-            "advective": 1.0 / adv_rate if adv_rate > 0 else math.inf,
-            "acoustic": 1.0 / ac_rate if ac_rate > 0 else math.inf,
-            "viscous": 1.0 / (2.0 * nu_max * inv2) if nu_max > 0 and inv2 > 0 else math.inf,
-        }
-        return limits
+        """Explicit step limits (s): advective, acoustic and viscous
+        (:func:`pde_powder.model.limits.explicit_step_limits`)."""
+        return limits.explicit_step_limits(self, state, t)
 
     def face_viscosities(self, state: FieldCollection, t: float = 0.0):
         """[(mu, kap) on x-, y-, z-faces] in Pa s, computed as in the kernel (numpy)."""

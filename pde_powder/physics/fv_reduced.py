@@ -28,24 +28,7 @@ combination does).
 As written here (every term on, material and walls read at run time) the module is the
 full kernel, :func:`pde_powder.physics.fv_kernel.evolution_rate`; its numpy twin is
 :func:`pde_powder.physics.fv_kernel.evolution_rate_np`.
-
-Switches:
-
-- ``MATERIAL``: the kind code of :mod:`.materials` (pressure law and viscosities), or -1:
-  read ``mat[MAT_KIND]`` at run time (one branch per face);
-- ``GRAVITY``: add the body force g (m/s^2);
-- ``ADVECTION``: the inertial transport ``rho_s eps_f u_n v_f`` of momentum and the
-  product-rule term ``-v deps/dt`` (both off together: Stokes flow, ``rho eps dv/dt =
-  -div T + rho eps g``);
-- ``CONTINUITY``: the volume-fraction update; off: ``deps/dt = 0`` (eps frozen at its
-  initial field; the velocity divergence is not constrained);
-- ``AXES[a]``: a face loop along axis a. An axis with one cell that is periodic has
-  no variation, so its face fluxes cancel exactly and its tangential derivatives
-  vanish exactly: the loop, the derivative column and its ghost layer are skipped;
-- ``PERIODIC[a]``: periodic axis (ghost copy, no wall masking of the mass flux), or, with
-  ``PERIODIC_AT_RUN_TIME``, read from ``bc_kind`` at every call;
-- ``COMPONENTS[c]``: velocity component c is evolved; a dropped component is one that
-  stays identically zero (its rate is written as 0).
+The switches are listed in :mod:`.rate_variants`.
 """
 
 from __future__ import annotations
@@ -73,7 +56,9 @@ from pde_powder.physics.wall_rules import (
     PAR_TAN_PHI_W,
     fill_friction_side,
     fill_side,
+    friction_arrays,
     friction_fraction,
+    has_friction,
 )
 from pde_powder.physics.waveforms import waveform_value
 
@@ -160,15 +145,6 @@ def fill_ghosts(pad, t, bc_kind, bc_par, wx=None, wy=None, wz=None):
                                        _periodic(p_ax, bc_kind), _periodic(q_ax, bc_kind))
                 else:
                     fill_side(view, axis, upper, bc_kind[side], bc_par[side], t)
-
-
-@numba.njit(inline="always", cache=True)
-def has_friction(bc_kind):
-    """True if a side has the Coulomb friction code."""
-    for side in range(6):
-        if bc_kind[side] == BC_FRICTION:
-            return True
-    return False
 
 
 @numba.njit(cache=True)
@@ -350,23 +326,6 @@ def face_fluxes(state, t, dx, mat, bc_kind, bc_par, fx, fy, fz):
         _faces_along(1, flat, pcell, shape, inv_dx, mat, bc_kind, fy, wy)
     if AXES[2]:
         _faces_along(2, flat, pcell, shape, inv_dx, mat, bc_kind, fz, wz)
-
-
-@numba.njit(cache=True)
-def friction_arrays(shape, bc_kind):
-    """Face arrays (3, faces) of (mu, kap, r) for the axes with a friction side, stick
-    fraction 1 (no slip) until :func:`friction_faces` writes it; (3, 0, 0, 0) elsewhere."""
-    n0, n1, n2 = shape
-    out = []
-    for a in range(3):
-        if bc_kind[2 * a] == BC_FRICTION or bc_kind[2 * a + 1] == BC_FRICTION:
-            dims = (n0 + int(a == 0), n1 + int(a == 1), n2 + int(a == 2))
-        else:
-            dims = (0, 0, 0)
-        w = np.empty((3,) + dims)
-        w[2] = 1.0
-        out.append(w)
-    return out[0], out[1], out[2]
 
 
 @numba.njit(inline="always", cache=True)

@@ -15,6 +15,24 @@ variant is therefore its file name (the term key) inside the cache folder, which
 itself named by a hash of all physics sources (:mod:`pde_powder.physics`): a second
 run of the same scene compiles nothing; an edit of a kernel source starts a new
 folder.
+
+Switches (module constants of the template):
+
+- ``MATERIAL``: the kind code of :mod:`.materials` (pressure law and viscosities), or -1:
+  read ``mat[MAT_KIND]`` at run time (one branch per face);
+- ``GRAVITY``: add the body force g (m/s^2);
+- ``ADVECTION``: the inertial transport ``rho_s eps_f u_n v_f`` of momentum and the
+  product-rule term ``-v deps/dt`` (both off together: Stokes flow, ``rho eps dv/dt =
+  -div T + rho eps g``);
+- ``CONTINUITY``: the volume-fraction update; off: ``deps/dt = 0`` (eps frozen at its
+  initial field; the velocity divergence is not constrained);
+- ``AXES[a]``: a face loop along axis a. An axis with one cell that is periodic has
+  no variation, so its face fluxes cancel exactly and its tangential derivatives
+  vanish exactly: the loop, the derivative column and its ghost layer are skipped;
+- ``PERIODIC[a]``: periodic axis (ghost copy, no wall masking of the mass flux), or, with
+  ``PERIODIC_AT_RUN_TIME``, read from ``bc_kind`` at every call;
+- ``COMPONENTS[c]``: velocity component c is evolved; a dropped component is one that
+  stays identically zero (its rate is written as 0).
 """
 
 from __future__ import annotations

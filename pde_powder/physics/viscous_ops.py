@@ -27,9 +27,10 @@ import numba
 import numpy as np
 
 from .face_stencil import face_layout, normal_derivative, shear_flux, tangential_derivative
-from .fv_reduced import cell_pressure, fill_ghosts, friction_arrays, friction_faces, has_friction
+from .fv_reduced import cell_pressure, fill_ghosts, friction_faces
 from .materials import KIND_POWDER, MAT_KIND, MAT_MU_CAP, MAT_SIN_PHI, material_viscosities
-from .wall_rules import BC_FRICTION, BC_PERIODIC
+from .viscous_buffers import face_arrays, force_buffers, homogeneous_bc_par, tangent_arrays
+from .wall_rules import BC_FRICTION, BC_PERIODIC, friction_arrays, has_friction
 
 
 @numba.njit(inline="always", cache=True)
@@ -367,38 +368,6 @@ def viscous_force(v, t, dx, bc_kind, bc_par, vx, vy, vz):
     fz = np.empty((3, n0, n1, n2 + 1))
     return viscous_force_into(v, t, dx, bc_kind, bc_par, vx, vy, vz, pad, fx, fy, fz,
                               np.empty_like(v))
-
-
-def force_buffers(shape):
-    """Work arrays (pad, fx, fy, fz, out) of :func:`viscous_force_into` for ``shape``."""
-    n0, n1, n2 = shape
-    return (np.zeros((4, n0 + 2, n1 + 2, n2 + 2)), np.empty((3, n0 + 1, n1, n2)),
-            np.empty((3, n0, n1 + 1, n2)), np.empty((3, n0, n1, n2 + 1)), np.empty((3, n0, n1, n2)))
-
-
-def face_arrays(shape) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(mu, kap, r) face arrays for a grid of ``shape`` (nx, ny, nz): viscosities
-    uninitialised, stick fraction r = 1 (:func:`face_viscosities` fills all three)."""
-    n0, n1, n2 = shape
-    out = (np.empty((3, n0 + 1, n1, n2)), np.empty((3, n0, n1 + 1, n2)),
-           np.empty((3, n0, n1, n2 + 1)))
-    for w in out:
-        w[2] = 1.0
-    return out
-
-
-def tangent_arrays(shape) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Empty flow-direction face arrays (six symmetric slots) for ``shape`` (nx, ny, nz)."""
-    n0, n1, n2 = shape
-    return (np.empty((6, n0 + 1, n1, n2)), np.empty((6, n0, n1 + 1, n2)),
-            np.empty((6, n0, n1, n2 + 1)))
-
-
-def homogeneous_bc_par(bc_par: np.ndarray) -> np.ndarray:
-    """The same boundaries with every wall at rest (the linear part of f)."""
-    par = bc_par.copy()
-    par[:, 0] = 0.0
-    return par
 
 
 __all__ = ["BC_PERIODIC", "face_arrays", "force_buffers", "viscous_force_into",

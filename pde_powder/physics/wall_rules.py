@@ -354,7 +354,33 @@ def fill_side_np(data_full, axis, upper, kind, par, t, vel_offset=1):
     if vel_offset == 1:
         view[0, g] = view[0, a]
 
-__all__ = ["BC_FREE_SURFACE", "BC_FRICTION", "BC_PAR_SIZE", "BC_PERIODIC", "BC_WALL",
+@numba.njit(inline="always", cache=True)
+def has_friction(bc_kind):
+    """True if a side has the Coulomb friction code."""
+    for side in range(6):
+        if bc_kind[side] == BC_FRICTION:
+            return True
+    return False
+
+
+@numba.njit(cache=True)
+def friction_arrays(shape, bc_kind):
+    """Face arrays (3, faces) of (mu, kap, r) for the axes with a friction side, stick
+    fraction 1 (no slip) until :func:`friction_faces` writes it; (3, 0, 0, 0) elsewhere."""
+    n0, n1, n2 = shape
+    out = []
+    for a in range(3):
+        if bc_kind[2 * a] == BC_FRICTION or bc_kind[2 * a + 1] == BC_FRICTION:
+            dims = (n0 + int(a == 0), n1 + int(a == 1), n2 + int(a == 2))
+        else:
+            dims = (0, 0, 0)
+        w = np.empty((3,) + dims)
+        w[2] = 1.0
+        out.append(w)
+    return out[0], out[1], out[2]
+
+
+__all__ = ["friction_arrays", "has_friction", "BC_FREE_SURFACE", "BC_FRICTION", "BC_PAR_SIZE", "BC_PERIODIC", "BC_WALL",
            "GHOST_RULE", "PAR_TAN_PHI_W", "WALL_KINDS", "WallKind", "allowed_codes",
            "border_pad_np", "check_boundary_codes", "diagonal_factors",
            "fill_friction_side", "fill_friction_side_np", "fill_side", "fill_side_np",

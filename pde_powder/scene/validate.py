@@ -13,7 +13,6 @@ import math
 from typing import Any
 
 from .checks import (
-    _allowed,
     _bool,
     _choice,
     _finite,
@@ -26,7 +25,6 @@ from .checks import (
     _str,
     _table,
     _typename,
-    _unknown,
     _vec3,
 )
 from .classes import (
@@ -35,7 +33,6 @@ from .classes import (
     DEFAULT_TRACKERS,
     DIRECTION_TOL,
     INITIAL_KINDS,
-    MATERIAL_KINDS,
     NONLINEAR_SOLVERS,
     PLANE_AXES,
     PLANE_KEYS,
@@ -52,7 +49,6 @@ from .classes import (
     Initial,
     Material,
     Model,
-    NewtonianMaterial,
     Plane,
     PowderMaterial,
     Run,
@@ -62,6 +58,7 @@ from .classes import (
     plane_cell,
 )
 from .errors import SceneError
+from .validate_material import NEWTONIAN_KEYS, POWDER_KEYS, _material
 
 _logger = logging.getLogger("pde_powder.scene")
 
@@ -84,8 +81,6 @@ TOP_KEYS = ("name", "description", "box", "grid", "material", "walls", "gravity"
             "initial", "run", "diagnostics", "model")
 BOX_KEYS = ("size",)
 GRID_KEYS = ("cells",)
-POWDER_KEYS = ("kind",) + tuple(f.name for f in dataclasses.fields(PowderMaterial))
-NEWTONIAN_KEYS = ("kind",) + tuple(f.name for f in dataclasses.fields(NewtonianMaterial))
 WALL_KEYS = tuple(f.name for f in dataclasses.fields(Wall))
 INITIAL_KEYS = tuple(f.name for f in dataclasses.fields(Initial))
 RUN_KEYS = tuple(f.name for f in dataclasses.fields(Run))
@@ -105,48 +100,6 @@ SCHEMA_TABLES: dict[str, tuple[str, ...]] = {
     "diagnostics": DIAGNOSTICS_KEYS,
     "model": MODEL_KEYS,
 }
-
-
-def _material(value: Any) -> Material:
-    m = _table("material", value)
-    kind = _choice("material.kind", _required(m, "material", "kind", " (\"powder\" or \"newtonian\")"),
-                   MATERIAL_KINDS)
-    allowed, other, other_keys = ((POWDER_KEYS, "newtonian", NEWTONIAN_KEYS) if kind == "powder"
-                                  else (NEWTONIAN_KEYS, "powder", POWDER_KEYS))
-    for k in value:
-        if k not in allowed:
-            if k in other_keys:
-                raise SceneError(
-                    f"material.{k} is a key of kind {other!r} materials, not of kind {kind!r}; "
-                    f"allowed keys in [material] for kind {kind!r}: {_allowed(allowed)}")
-            raise _unknown("material", k, allowed, f" for kind {kind!r}")
-    if kind == "newtonian":
-        d = NewtonianMaterial()
-        return NewtonianMaterial(
-            rho_s=_positive("material.rho_s", m.get("rho_s", d.rho_s), "kg/m^3"),
-            mu=_positive("material.mu", m.get("mu", d.mu), "Pa s"),
-            eps0=_positive("material.eps0", m.get("eps0", d.eps0)),
-            sound_speed=_positive("material.sound_speed", m.get("sound_speed", d.sound_speed), "m/s"),
-        )
-    d = PowderMaterial()
-    eps_max = _in_range("material.eps_max", m.get("eps_max", d.eps_max), 0.0, 1.0)
-    hi = f"eps_max={_fmt(eps_max)}"
-    mu_cap = m.get("mu_cap")
-    p = _num("material.p", m.get("p", d.p))
-    if not (math.isfinite(p) and p >= 0):
-        raise SceneError(f"material.p = {_fmt(p)} must be a finite number >= 0")
-    return PowderMaterial(
-        rho_s=_positive("material.rho_s", m.get("rho_s", d.rho_s), "kg/m^3"),
-        phi_deg=_in_range("material.phi_deg", m.get("phi_deg", d.phi_deg), 0.0, 90.0, unit="deg"),
-        eps_min=_in_range("material.eps_min", m.get("eps_min", d.eps_min), 0.0, eps_max, hi_label=hi),
-        eps_max=eps_max,
-        Fr=_positive("material.Fr", m.get("Fr", d.Fr), "Pa"),
-        eta=_positive("material.eta", m.get("eta", d.eta)),
-        p=p,
-        delta=_in_range("material.delta", m.get("delta", d.delta), 0.0, eps_max, hi_label=hi),
-        gdot_min=_positive("material.gdot_min", m.get("gdot_min", d.gdot_min), "1/s"),
-        mu_cap=None if mu_cap is None else _positive("material.mu_cap", mu_cap, "Pa s"),
-    )
 
 
 def _wall(side: str, value: Any) -> Wall:
