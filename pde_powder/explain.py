@@ -84,6 +84,10 @@ def explain(sim) -> str:
     if sim.stepper.name == "semi-implicit":
         lines.append("  its explicit part and mass update evaluate the full fused kernel "
                      "(all terms), not the variant above")
+    if sim.stepper.name == "runge-kutta":
+        from .stepping.compiled_rk import compiled_loop_reason
+        lines.append("  time loop: " + compiled_loop_reason(sim.pde, sim.grid, run.adaptive,
+                                                             run.backend)[1])
     interval = sim.tracker_interval()
     if scene.diagnostics.trackers:
         lines.append(f"trackers (every {interval:.4g} s and at t_end): "

@@ -52,6 +52,9 @@ from .materials import KIND_NEWTONIAN, KIND_POWDER
 
 TEMPLATE = Path(__file__).with_name("fv_reduced.py")
 _BLOCK = re.compile(r"# >>> terms[^\n]*\n.*?# <<< terms\n", re.S)
+#: the compiled RK4 time loop, appended to every variant below its ``rate`` import block
+LOOP_TEMPLATE = Path(__file__).with_name("rk_loop.py")
+_RATE_IMPORT = "# <<< rate\n"
 
 _LOADED: dict[str, object] = {}
 
@@ -127,7 +130,11 @@ def render_variant(terms: RateTerms) -> str:
     new, count = _BLOCK.subn(block, source, count=1)
     if count != 1:
         raise RuntimeError(f"{TEMPLATE}: term block markers not found")
-    return new
+    loop = LOOP_TEMPLATE.read_text(encoding="utf-8")
+    if loop.count(_RATE_IMPORT) != 1:
+        raise RuntimeError(f"{LOOP_TEMPLATE}: rate import markers not found")
+    # the loop's own imports (numba, np) are the template's; its rate is the variant's
+    return new + "\n\n# --- compiled time loop (from rk_loop.py)\n" + loop.split(_RATE_IMPORT)[1]
 
 
 def variants_dir() -> Path:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 from pde.solvers.base import SolverBase
 
+from . import compiled_rk  # noqa: F401  (registers the 'powder-runge-kutta' py-pde solver)
 from . import semi_implicit  # noqa: F401  (registers the 'semi-implicit' py-pde solver)
 
 
@@ -44,8 +45,9 @@ STEPPERS: dict[str, StepperSpec] = {
     for s in (
         StepperSpec("euler", "euler", True, 1.0, 0.0,
                     "py-pde forward Euler (1st order); adaptive: Euler with step doubling"),
-        StepperSpec("runge-kutta", "runge-kutta", True, 2.785 / 2, 2.0 * math.sqrt(2.0),
-                    "py-pde classical RK4 (fixed) / Runge-Kutta-Fehlberg 4(5) (adaptive)"),
+        StepperSpec("runge-kutta", "powder-runge-kutta", True, 2.785 / 2, 2.0 * math.sqrt(2.0),
+                    "classical RK4 (fixed; py-pde's step in a compiled loop) / py-pde's "
+                    "Runge-Kutta-Fehlberg 4(5) (adaptive)"),
         StepperSpec("adams-bashforth", "adams-bashforth", False, 0.5, 0.0,
                     "py-pde 2-step Adams-Bashforth (2nd order, fixed step)"),
         StepperSpec("semi-implicit", "semi-implicit", True, math.inf, 2.0,
