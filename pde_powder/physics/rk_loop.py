@@ -29,26 +29,26 @@ from pde_powder.physics.fv_reduced import evolution_rate
 # <<< rate
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True)
 def _stage(out, s, k, scale, dt):
     """out = s + scale * (dt * k) elementwise on flat views; returns dt * k in ``k``."""
-    for i in numba.prange(s.size):
+    for i in range(s.size):
         ki = dt * k[i]
         k[i] = ki
         out[i] = s[i] + scale * ki
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True)
 def _accumulate(acc, k, weight, first):
     """acc = k (first) or acc + weight * k, elementwise on flat views."""
-    for i in numba.prange(acc.size):
+    for i in range(acc.size):
         acc[i] = k[i] if first else acc[i] + weight * k[i]
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True)
 def _finish(s, acc):
     """s = s + acc / 6 elementwise on flat views."""
-    for i in numba.prange(s.size):
+    for i in range(s.size):
         s[i] = s[i] + acc[i] / 6.0
 
 
