@@ -197,3 +197,12 @@ def test_second_process_loads_the_variant_from_the_cache():
                          check=True, cwd=root)
     misses, hits = map(int, res.stdout.split())
     assert misses == 0 and hits >= 1
+
+
+def test_serial_variants_drop_only_the_parallel_flag():
+    """With one numba thread the variants compile without parallel regions; the source is
+    otherwise the parallel one, line for line."""
+    par, ser = render_variant(PLATES_TERMS, parallel=True), render_variant(PLATES_TERMS, parallel=False)
+    assert "parallel=True" in par and "parallel=True" not in ser
+    assert ser == par.replace("parallel=True", "parallel=False")
+    assert "def rk4_advance(" in par  # the compiled RK4 loop is part of every variant
