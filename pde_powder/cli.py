@@ -1,4 +1,4 @@
-"""Command line: ``pde-powder scene | run | checkpoint | plot``.
+"""Command line: ``pde-powder scene | run | checkpoint | plot | sweep``.
 
     pde-powder scene NAME [--set KEY=VALUE ...]  print a built-in scene as TOML
     pde-powder scene --list                      list the built-in scenes
@@ -12,6 +12,8 @@
     pde-powder checkpoint FILE.h5 CKPT.h5        keep only the last state (to continue
                                                  with run --out CKPT.h5 --resume)
     pde-powder plot FILE.h5 [--time T] [--out DIR] [--threshold F]
+    pde-powder sweep SCENE --vary KEY=V1,V2 ... --out DIR [--jobs N] [--dask ADDRESS]
+                                                 a parameter sweep (pde-powder sweep -h)
 
 Exit codes: 0 done, 2 bad input (named in the message), 3 unstable run (output kept),
 130 stopped by Ctrl-C or SIGTERM (output kept; the message gives the command that
@@ -171,6 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--threshold", type=float, default=0.05,
                    help="dead zone: |v| below this fraction of v0 over the last period")
     q.set_defaults(func=_cmd_plot)
+
+    from .sweep.cli import add_parser as add_sweep_parser  # pde-powder sweep
+    add_sweep_parser(sub)
     return p
 
 
