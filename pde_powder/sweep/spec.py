@@ -145,7 +145,7 @@ def variant_names(variants: list[dict[str, Any]]) -> list[str]:
     short = _short_keys(keys)
     names = []
     for v in variants:
-        parts = [f"{short[k]}={_SAFE.sub('-', _value_text(x)).strip('-.')}" for k, x in v.items()]
+        parts = [f"{short[k]}={_SAFE.sub('_', _value_text(x))}" for k, x in v.items()]
         names.append(",".join(parts) or "base")
     counts: dict[str, int] = {}
     for n in names:
