@@ -10,10 +10,15 @@ that default (``VARIATIONS``):
 * ``material.mu_cap``: none (the default, written by leaving the key out), 100 and 1000 Pa s;
 * ``grid.cells``: [3,24,5], [5,40,9], [7,56,13] (cell sizes about 9.3, 5.6 and 4.0 mm).
 
-Every run lasts ``T_END`` = one wall period T = 1.76 s (the scene's default is two: one keeps
-the seven runs inside the time budget of a shared 2-core machine). The states are stored
-every ``SAVE_EVERY`` = T/32 in memory; the observables are taken over the last half period
-(``WINDOW`` = T/2, i.e. T/2 <= t <= T, one wall stroke):
+The seven distinct runs are one sweep (:class:`pde_powder.sweep.Sweep` with explicit
+variants; ``--jobs N`` runs N at a time, default 1) whose output files go to ``RUNS_DIR``
+(``out/sensitivity``, with its ``sweep.json``; tiny: ``OUT``/sensitivity_runs); ``--keep``
+reuses its finished runs instead of starting afresh. Every run lasts ``T_END`` = one wall
+period T = 1.76 s (the scene's default is two: one keeps the seven runs inside the time
+budget of a shared 2-core machine). The states are stored every ``SAVE_EVERY`` = T/32 (the
+one due on a wall switch just before it); the observables
+(:func:`pde_powder.sweep.measures.file_observables` of each output file) are taken over the
+last half period (``WINDOW`` = T/2, i.e. T/2 <= t <= T, one wall stroke):
 
 * ``dead_zone_height_cm``: the mean over x of the dead-zone height h(x) of
   :func:`pde_powder.viz.deadzone.dead_zone` (a cell is dead where max |v| over the window is
@@ -24,7 +29,7 @@ every ``SAVE_EVERY`` = T/32 in memory; the observables are taken over the last h
   middle of a box at rest); the dead fraction is the more telling number there;
 * ``wall_force_N``: the x force that the powder passes to the moving walls,
   ``(|F_x(y_lo)| + |F_x(y_hi)|) / 2`` from the scheme's face fluxes
-  (:func:`pde_powder.diagnostics.reductions.wall_forces`), averaged over the stored states of
+  (:func:`pde_powder.sweep.measures.wall_force_samples`), averaged over the stored states of
   the window that are not at a wall switch (there the wall speed is 0 by construction);
   ``friction_limit_N``: the same average of ``sum P(eps) sin(phi) dA`` over the wall faces
   (P of the wall cells; eps has a zero normal gradient at the walls), the most a wall as rough
@@ -33,7 +38,8 @@ every ``SAVE_EVERY`` = T/32 in memory; the observables are taken over the last h
 * ``centre_eps``: eps in the cell nearest (W/2, L/2, H/2), averaged over the window
   (``centre_eps_t0`` at t = 0; ``centre_eps_change`` = the difference);
 * auxiliary: ``mean_speed_over_v0`` (volume mean of |v| over the window's states) and
-  ``max_speed_over_v0`` (largest |v| in the window), both divided by v0.
+  ``max_speed_over_v0`` (largest |v| in the window), both divided by v0; ``mass_drift``: the
+  run's ``mass_drift`` tracker at the end.
 
 For every observable, ``relative_change`` is ``(value - value_default) / |value_default|``.
 The grid study adds, per observable, the change from the coarse to the default grid and from
@@ -51,28 +57,26 @@ run (:func:`file_observables`), as JSON.
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
+import shutil
 import time
 import warnings
 from pathlib import Path
 
 import numpy as np
-from pde import MemoryStorage
-from pde.solvers.base import ConvergenceError
 
 from benchmarks._common import finish
 from benchmarks.stepper_comparison import machine_info
-from pde_powder.diagnostics import SimulationUnstable
-from pde_powder.diagnostics.reductions import wall_forces
-from pde_powder.physics.rheology import pressure_np
-from pde_powder.physics.waveforms import SWITCH_TOL
 from pde_powder.scene import load_scene
 from pde_powder.scene.builtins import T
 from pde_powder.scene.schema import DEFAULT_GDOT_MIN
 from pde_powder.simulation import Simulation
-from pde_powder.viz.deadzone import dead_zone
-from pde_powder.viz.rundata import RunData, load_run, wall_period
+from pde_powder.sweep import Sweep
+from pde_powder.sweep.measures import (DEAD_FRACTIONS, file_observables, observables,  # noqa: F401
+                                       output_info, wall_force_samples)
+from pde_powder.sweep.spec import parse_value
 
 SCENE = "paper-box"
 GRID_DEFAULT = [5, 40, 9]
@@ -87,7 +91,7 @@ SAVE_EVERY = T / 32
 T_END_TINY = T / 16
 WINDOW_TINY = T / 32
 SAVE_EVERY_TINY = T / 128
-DEAD_FRACTIONS = (0.05, 0.005, 0.0005)
+RUNS_DIR = Path("out/sensitivity")  #: the runs' output files and sweep table (full mode)
 CONVERGED_RTOL = 0.05
 OBSERVABLES = ("dead_zone_height_cm", "dead_zone_height_cm_0.5pct", "dead_zone_height_cm_0.05pct",
                "dead_fraction", "dead_fraction_0.5pct", "dead_fraction_0.05pct",
@@ -123,147 +127,6 @@ def make_scene(overrides, tiny: bool):
             f"run.t_end={t_end!r}", f"run.save_every={save!r}", "diagnostics.progress=false",
             'diagnostics.trackers=["mass_drift","instability_guard"]']
     return load_scene(SCENE, [*base, *overrides])
-
-
-def _at_switch(t: float, period: float) -> bool:
-    frac = (t / period) % 0.5
-    return min(frac, 0.5 - frac) < 1e3 * SWITCH_TOL
-
-
-def wall_force_samples(sim: Simulation, times: np.ndarray, data: np.ndarray):
-    """The moving walls' x force and its frictional limit at every stored state of ``data``
-    (nt, 4, ...) that is neither at t = 0 nor at a wall switch: ``(indices, force_N,
-    limit_N)``, with force ``(|F_x(y_lo)| + |F_x(y_hi)|) / 2`` from the scheme's face fluxes
-    and limit ``sum P(eps) sin(phi) dA`` over the two walls' faces, halved (NaN for a
-    Newtonian material, which has no frictional limit)."""
-    scene, grid, m = sim.scene, sim.grid, sim.scene.material
-    period = wall_period(scene)
-    dx = grid.discretization
-    area_y = float(dx[0] * dx[2])
-    powder = m.kind == "powder"
-    sin_phi = math.sin(math.radians(m.phi_deg)) if powder else math.nan
-    idx, force, limit = [], [], []
-    for i, t in enumerate(times):
-        if _at_switch(float(t), period) or t <= 0:
-            continue
-        state = sim.state0.copy()
-        state.data[...] = data[i]
-        f = wall_forces(sim.pde.face_fluxes(state, float(t)), dx, grid.periodic)
-        lim = math.nan
-        if powder:
-            P = pressure_np(data[i, 0], m.Fr, m.eps_min, m.eps_max, m.eta, m.p, m.delta)
-            lim = 0.5 * area_y * sin_phi * (P[:, 0, :].sum() + P[:, -1, :].sum())
-        idx.append(i)
-        force.append(0.5 * (abs(f["y_lo"][0]) + abs(f["y_hi"][0])))
-        limit.append(lim)
-    return np.asarray(idx, dtype=int), np.asarray(force, float), np.asarray(limit, float)
-
-
-def observables(sim: Simulation, times: np.ndarray, data: np.ndarray, window: float) -> dict:
-    """The observables (see the module docstring) of the stored states ``data`` (nt, 4, ...)."""
-    scene, grid = sim.scene, sim.grid
-    period = wall_period(scene)
-    x, y, z = (np.asarray(c, dtype=float) for c in grid.axes_coords)
-    size = tuple(float(hi - lo) for lo, hi in grid.axes_bounds)
-    v0 = float(scene.reference_speed)
-    run = RunData(times=times, eps=data[:, 0], v=data[:, 1:4], x=x, y=y, z=z, size=size, v0=v0,
-                  period=period, scene=scene)
-    out: dict = {}
-    for frac in DEAD_FRACTIONS:
-        dz = dead_zone(run, threshold_fraction=frac, window=window)
-        sfx = "" if frac == DEAD_FRACTIONS[0] else f"_{100 * frac:g}pct"
-        out["dead_zone_height_cm" + sfx] = 100.0 * float(np.mean(dz.height))
-        out["dead_zone_h_of_x_cm" + sfx] = (100.0 * dz.height).tolist()
-        out["dead_fraction" + sfx] = float(np.mean(dz.mask))
-        out["window"] = list(dz.window)
-    tol = 1e-9 * max(abs(float(times[-1])), window)
-    in_win = times >= times[-1] - window - tol
-    idx, fx, lim = wall_force_samples(sim, times, data)
-    win = in_win[idx]
-    out["wall_force_N"] = float(np.mean(fx[win]))
-    out["friction_limit_N"] = float(np.mean(lim[win]))
-    out["force_ratio"] = float(np.mean(fx[win] / lim[win]))
-    out["force_ratio_max"] = float(np.max(fx / lim))
-    out["n_force_samples"] = int(np.count_nonzero(win))
-    ic = tuple(int(np.argmin(np.abs(c - s / 2))) for c, s in zip((x, y, z), size))
-    out["centre_cell"] = list(ic)
-    out["centre_eps"] = float(np.mean(data[in_win, 0][:, ic[0], ic[1], ic[2]]))
-    out["centre_eps_t0"] = float(data[0, 0][ic])
-    out["centre_eps_change"] = out["centre_eps"] - out["centre_eps_t0"]
-    speed = np.sqrt(np.sum(data[in_win, 1:4] ** 2, axis=1))
-    out["mean_speed_over_v0"] = float(np.mean(speed)) / v0
-    out["max_speed_over_v0"] = float(np.max(speed)) / v0
-    return out
-
-
-def run_case(overrides, tiny: bool) -> dict:
-    """One run of the paper box with ``overrides``; its observables, time and solver counts."""
-    scene = make_scene(overrides, tiny)
-    window = WINDOW_TINY if tiny else WINDOW
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sim = Simulation(scene, progress=False)
-    store = MemoryStorage()
-    rec = {"overrides": list(overrides), "grid": list(sim.grid.shape),
-           "gdot_min": scene.material.gdot_min, "mu_cap": scene.material.mu_cap,
-           "ok": False, "reason": "", "limits": dict(sim.limits)}
-    t0 = time.perf_counter()
-    try:
-        with np.errstate(all="ignore"):
-            res = sim.run(extra_trackers=[store.tracker(scene.run.save_every)])
-    except (SimulationUnstable, ConvergenceError, FloatingPointError, ValueError) as exc:
-        rec["reason"] = f"{type(exc).__name__}: {str(exc)[:200]}"
-        rec["wall_s"] = time.perf_counter() - t0
-        return rec
-    rec["wall_s"] = res.wall_time
-    si = res.info.get("solver", {}).get("semi_implicit", {})
-    rec["steps"] = si.get("steps")
-    rec["picard_total"] = si.get("picard_total")
-    rec["mass_drift"] = float(res.trackers["mass_drift"].values[-1])
-    times = np.asarray(store.times, dtype=float)
-    data = np.asarray(store.data, dtype=float)
-    rec["stored_times"] = len(times)
-    rec["observables"] = observables(sim, times, data, window)
-    rec["ok"] = bool(np.all(np.isfinite(data)))
-    return rec
-
-
-def file_observables(path, window: float | None = None, regular_only: bool = True) -> dict:
-    """The observables of a stored run (an output file of ``pde-powder run`` or of the
-    fine-grid benchmark), over its last ``window`` s (default: one wall period, the results
-    page's second period T <= t <= 2T of a two-period run).
-
-    ``regular_only`` keeps only the states on the scene's ``run.save_every`` grid: a run
-    continued in pieces also stores the state where each piece stopped, which would weigh
-    the averages towards those times. ``centre_eps_t0`` is taken from the scene's initial
-    state (a continued file may not hold t = 0). Added: ``stored_times_used`` (s), and at the
-    last of them ``eps_min_end``, ``eps_max_end`` and ``cells_below_eps_min_end`` (cells
-    below the material's eps_min)."""
-    run = load_run(path)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sim = Simulation(run.scene, progress=False)
-    times = np.asarray(run.times, dtype=float)
-    keep = np.ones(len(times), dtype=bool)
-    every = run.scene.run.save_every
-    if regular_only and every:
-        k = np.round(times / every)
-        keep = np.abs(times - k * every) <= 1e-9 * max(every, float(np.max(np.abs(times))))
-    data = np.concatenate([run.eps[keep, None], run.v[keep]], axis=1)
-    times = times[keep]
-    window = run.period if window is None else float(window)
-    out = observables(sim, times, data, window)
-    ic = tuple(out["centre_cell"])
-    out["centre_eps_t0"] = float(sim.state0.data[(0,) + ic])
-    out["centre_eps_change"] = out["centre_eps"] - out["centre_eps_t0"]
-    eps_end = data[-1, 0]
-    out["stored_times_used"] = times.tolist()
-    out["eps_min_end"] = float(eps_end.min())
-    out["eps_max_end"] = float(eps_end.max())
-    eps_min = getattr(sim.scene.material, "eps_min", None)  # a Newtonian fluid has none
-    out["cells_below_eps_min_end"] = (None if eps_min is None
-                                      else int(np.count_nonzero(eps_end < eps_min)))
-    return out
 
 
 def _rel(value, ref) -> float:
@@ -307,9 +170,56 @@ def grid_convergence(rows: list[dict], default_grid) -> dict:
     return out
 
 
-def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
+def _as_dict(overrides: list[str]) -> dict:
+    """``["material.mu_cap=100.0"]`` -> ``{"material.mu_cap": 100.0}`` (parsed as --set)."""
+    return {k: parse_value(k, v) for k, _, v in (o.partition("=") for o in overrides)}
+
+
+def run_sweep(specs: list[list[str]], tiny: bool, runs_dir: Path, jobs: int = 1) -> dict:
+    """Run the distinct override lists ``specs`` as one sweep of the default scene into
+    ``runs_dir``; returns override tuple -> record (observables of the output file over
+    the window, time and solver counts, or the failure)."""
+    window = WINDOW_TINY if tiny else WINDOW
+    sweep = Sweep(make_scene([], tiny), variants=[_as_dict(o) for o in specs],
+                  observables=["tracker:mass_drift:last"], window=window)
+    result = sweep.run(runs_dir, jobs=jobs, warm=False, plots=False, progress=False)
+    records = {}
+    for overrides, row in zip(specs, result.rows):
+        scene = next(v.scene for v in sweep.variants if v.name == row["name"])
+        rec = {"overrides": list(overrides), "grid": list(scene.grid.cells),
+               "gdot_min": scene.material.gdot_min, "mu_cap": scene.material.mu_cap,
+               "ok": False, "reason": row.get("error") or "", "limits": row.get("limits_s", {}),
+               "wall_s": row.get("wall_time_s", row.get("worker_wall_s")),
+               "output": str(runs_dir / row["output"])}
+        if row["status"] == "done":
+            path = runs_dir / row["output"]
+            counts = output_info(path).get("counts", {})
+            rec.update(steps=row.get("steps"), picard_total=counts.get("picard_total"),
+                       mass_drift=row["observables"]["tracker:mass_drift:last"])
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                with np.errstate(all="ignore"):
+                    rec["observables"] = file_observables(path, window)
+            rec["stored_times"] = len(rec["observables"].pop("stored_times_used"))
+            rec["ok"] = all(math.isfinite(rec["observables"][k]) for k in OBSERVABLES)
+        print(f"  {','.join(overrides) or 'default':<36} "
+              f"{'ok' if rec['ok'] else rec['reason']} ({rec['wall_s'] or math.nan:.1f} s)",
+              flush=True)
+        records[tuple(overrides)] = rec
+    return records
+
+
+def run(tiny: bool = False, out_dir="benchmarks/results", jobs: int = 1,
+        keep: bool = False) -> dict:
+    """Run the study (a sweep of the distinct variants of ``variations``) and write
+    ``sensitivity.json`` and ``.png`` into ``out_dir``. The runs' files go to
+    ``RUNS_DIR`` (tiny: ``out_dir``/sensitivity_runs), started afresh unless ``keep``
+    (then finished runs are reused and unfinished ones continued)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    runs_dir = out_dir / "sensitivity_runs" if tiny else RUNS_DIR
+    if runs_dir.exists() and not keep:
+        shutil.rmtree(runs_dir)
     t0 = time.perf_counter()
     load0 = list(os.getloadavg())
     default_grid = GRID_DEFAULT_TINY if tiny else GRID_DEFAULT
@@ -325,7 +235,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
                            "over the last half period (T/2 <= t <= T)") if not tiny
             else "tiny smoke test: t_end = T/16, window T/32",
             "dead_fractions": list(DEAD_FRACTIONS), "converged_rtol": CONVERGED_RTOL,
-            "default_gdot_min": DEFAULT_GDOT_MIN,
+            "default_gdot_min": DEFAULT_GDOT_MIN, "jobs": int(jobs), "runs_dir": str(runs_dir),
             "numba_num_threads": os.environ.get("NUMBA_NUM_THREADS"),
             "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"), "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS")},
         "parameters": {}}
@@ -337,19 +247,14 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
         warnings.simplefilter("ignore")
         Simulation(warm, progress=False).run()
     results["compile_s"] = time.perf_counter() - tw
-    cache: dict[tuple, dict] = {}
+    specs: list[list[str]] = []
+    for runs in variations(tiny).values():
+        specs += [s["overrides"] for s in runs if s["overrides"] not in specs]
+    cache = run_sweep(specs, tiny, runs_dir, jobs)
     for param, runs in variations(tiny).items():
-        rows = []
-        for spec in runs:
-            key = tuple(spec["overrides"])
-            if key not in cache:
-                cache[key] = run_case(spec["overrides"], tiny)
-                r = cache[key]
-                print(f"  {param:<9} {spec['label']:<16} {'ok' if r['ok'] else r['reason']} "
-                      f"({r['wall_s']:.1f} s)", flush=True)
-            rows.append({"label": spec["label"], "value": spec["value"],
-                         "default": not spec["overrides"], **cache[key]})
-        results["parameters"][param] = {"runs": rows}
+        results["parameters"][param] = {"runs": [
+            {"label": spec["label"], "value": spec["value"], "default": not spec["overrides"],
+             **cache[tuple(spec["overrides"])]} for spec in runs]}
     default = cache[()]
     for param, res in results["parameters"].items():
         for r in res["runs"]:
@@ -360,6 +265,19 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
                                                    default_grid)
     results["n_runs"] = len(cache)
     return finish("sensitivity", results, out_dir, plot, print_table, t0=t0, load0=load0)
+
+
+def main(argv=None, tiny: bool = False, out_dir="benchmarks/results") -> int:
+    """``python -m benchmarks sensitivity [--tiny] [--jobs N] [--keep]``."""
+    p = argparse.ArgumentParser(prog="python -m benchmarks sensitivity",
+                                description=__doc__.split("\n\n")[0])
+    p.add_argument("--jobs", type=int, default=1, help="runs at a time (default 1: the "
+                   "wall times are those of one run alone)")
+    p.add_argument("--keep", action="store_true", help="reuse the finished runs of "
+                   "the runs folder and continue unfinished ones")
+    args = p.parse_args(argv)
+    run(tiny=tiny, out_dir=out_dir, jobs=args.jobs, keep=args.keep)
+    return 0
 
 
 def _pct(x) -> str:
@@ -461,7 +379,6 @@ def plot(results: dict, path: Path) -> None:
 
 if __name__ == "__main__":
     # python -m benchmarks.sensitivity FILE [--window S]: the observables of a stored run
-    import argparse
     import json
 
     parser = argparse.ArgumentParser(prog="python -m benchmarks.sensitivity",
