@@ -15,12 +15,16 @@ present, into ``docs/figures/wall-study/NAME-GRID.png``.
 
 The record's observables (all over the last wall period T of the run, the stored states
 with T < t <= 2T for the default two periods; ``measure`` gives the definitions):
-wall force against the frictional limit (``benchmarks.sensitivity.file_observables``),
+wall force against the frictional limit (``pde_powder.sweep.measures.file_observables``),
 penetration length of v_x per moving wall at z = H/4, H/2, 3H/4
 (:func:`pde_powder.viz.penetration.wall_penetration`), mean and max |v| in the bulk (the
 cells not touching a wall), the dead-zone height h(x) at 1 % and 5 % of v0 with its
 triangle flags (:func:`pde_powder.viz.deadzone.dead_zone`), the smallest and largest eps,
-the median effective viscosity (powder), mass drift and the run's wall time.
+the median effective viscosity (powder), mass drift and the run's wall time
+(:func:`pde_powder.sweep.measures.measure`). The run itself is the sweep's single-variant
+runner (:func:`pde_powder.sweep.worker.run_variant`: it continues a half-written output of
+the same scene, else starts it afresh); a finished output (a successful run to t_end of the
+same scene, :func:`pde_powder.sweep.output_complete`) is measured without running.
 
 ``newtonian`` takes its material from the ``as-written`` record of the same grid: viscosity
 = the median effective viscosity of that run over its last period, density rho_s = 1400
@@ -35,33 +39,18 @@ Run ``as-written`` first.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
-import time
-import warnings
 from pathlib import Path
 
-import numpy as np
-from pde.solvers.base import ConvergenceError
-
-from pde_powder.diagnostics import SimulationUnstable
-from pde_powder.io import read_output, read_resume_point
-from pde_powder.physics.rheology import (
-    frictional_viscosities_np,
-    j2_invariant_np,
-    pressure_np,
-    sound_speed_powder_np,
-)
+from pde_powder.physics.rheology import sound_speed_powder_np
 from pde_powder.scene import SceneError, load_scene
 from pde_powder.scene.builtins import T, V0, W
-from pde_powder.simulation import Simulation
-from pde_powder.viz.deadzone import dead_zone, window_indices
-from pde_powder.viz.penetration import mean_abs_vx, wall_penetration
-from pde_powder.viz.rundata import RunData, load_run
+from pde_powder.sweep import output_complete
+from pde_powder.sweep.measures import measure, output_info
+from pde_powder.sweep.runner import warm_cache
+from pde_powder.sweep.worker import run_variant as run_in_process
 
-from .fine_grid import read_output_segments
-from .sensitivity import file_observables
 from .stepper_comparison import _json_safe
 
 SCENE = "paper-box"
@@ -71,8 +60,6 @@ T_END = 2 * T
 OUT_DIR = Path("out/wall_study")
 RESULTS_DIR = Path("benchmarks/results/wall_study")
 FIGURES_DIR = Path("docs/figures/wall-study")
-THRESHOLDS = (0.01, 0.05)  #: dead-zone thresholds, fractions of v0
-HEIGHTS = (0.25, 0.5, 0.75)  #: penetration heights, fractions of H
 STICK = ["walls.y_lo.stick_layer=true", "walls.y_hi.stick_layer=true"]
 #: MFiX's viscosity cap (spec, model.md section 2), which also let the explicit RK4 run of
 #: docs/results.md step at 5.1e-6 s on 5.6 mm cells (uncapped: about 2e-8 s)
@@ -184,99 +171,6 @@ def scene_for(overrides, cells, t_end, save_every: float | None = None):
     return load_scene(SCENE, [*base, *overrides])
 
 
-def effective_viscosity(run: RunData, idx) -> np.ndarray:
-    """The powder's mu (Pa s) of every cell of the stored states ``idx``, from central
-    differences of the cell-centred v (one-sided at the walls): an estimate of the
-    bulk's viscosity, not the scheme's face values."""
-    m = run.scene.material
-    dx = [c[1] - c[0] if len(c) > 1 else 1.0 for c in run.coords]
-    sin_phi = math.sin(math.radians(m.phi_deg))
-    out = []
-    for i in idx:
-        g = np.zeros(run.v.shape[2:] + (3, 3))
-        for a in range(3):
-            for b in range(3):
-                if run.v.shape[2 + b] > 1:
-                    g[..., a, b] = np.gradient(run.v[i, a], dx[b], axis=b)
-        D = -0.5 * (g + np.swapaxes(g, -1, -2))
-        J2 = j2_invariant_np(D[..., 0, 0], D[..., 1, 1], D[..., 2, 2], D[..., 0, 1],
-                             D[..., 1, 2], D[..., 0, 2])
-        P = pressure_np(run.eps[i], m.Fr, m.eps_min, m.eps_max, m.eta, m.p, m.delta)
-        mu, _ = frictional_viscosities_np(P, J2, np.trace(g, axis1=-2, axis2=-1), sin_phi,
-                                          m.gdot_min, m.mu_cap or 0.0)
-        out.append(mu)
-    return np.asarray(out)
-
-
-def _dz_summary(dz) -> dict:
-    h = 100.0 * dz.height
-    return {"threshold_m_s": dz.threshold, "h_of_x_cm": h.tolist(),
-            "mean_cm": float(h.mean()), "min_cm": float(h.min()), "max_cm": float(h.max()),
-            "triangle": dz.triangle.tolist(), "reaches_surface": dz.reaches_surface.tolist(),
-            "touches_y_walls": dz.touches_y_walls.tolist(),
-            "triangle_planes": int(dz.triangle.sum()), "planes": int(len(h))}
-
-
-def _on_save_grid(run: RunData) -> RunData:
-    """``run`` with only the states on its ``run.save_every`` grid, as
-    :func:`benchmarks.sensitivity.file_observables` takes them (a run continued in pieces
-    also stores the state where each piece stopped)."""
-    every = run.scene.run.save_every
-    t = run.times
-    keep = np.abs(t - np.round(t / every) * every) <= 1e-9 * max(every, float(np.abs(t).max()))
-    return dataclasses.replace(run, times=t[keep], eps=run.eps[keep], v=run.v[keep])
-
-
-def measure(path, window: float | None = None) -> dict:
-    """The study's observables of the output file ``path`` over its last ``window`` s
-    (default one wall period): see the module docstring and docs/results.md."""
-    run = _on_save_grid(load_run(path))
-    scene, m = run.scene, run.scene.material
-    idx = window_indices(run, window)
-    obs = file_observables(path, window)
-    out: dict = {"window_s": [float(run.times[idx[0]]), float(run.times[idx[-1]])],
-                 "t_final_s": float(run.times[-1]), "stored_states": int(len(run.times))}
-    wf = {"force_N": obs["wall_force_N"], "material_limit_N": obs["friction_limit_N"],
-          "ratio": obs["force_ratio"], "ratio_max": obs["force_ratio_max"],
-          "samples": obs["n_force_samples"]}
-    phi_w = getattr(scene.walls.y_lo, "friction_deg", None)
-    if phi_w is not None and m.kind == "powder":
-        # the Coulomb wall's own limit, tan(phi_w) sum P dA, from the same wall pressure
-        lim = obs["friction_limit_N"] * math.tan(math.radians(phi_w)) / math.sin(
-            math.radians(m.phi_deg))
-        wf.update(wall_friction_deg=phi_w, wall_limit_N=lim, wall_ratio=obs["wall_force_N"] / lim)
-    out["wall_force"] = wf
-    W, L, H = run.size
-    speeds = {side: abs(w.speed) for side, w in scene.walls.items()
-              if side in ("y_lo", "y_hi") and w.moving and w.speed}
-    pen = wall_penetration(mean_abs_vx(run, idx), run.y, run.z, run.size,
-                           [f * H for f in HEIGHTS], speeds, x_coords=run.x)
-    # "inf": the level is not reached before the middle of the box (JSON has no infinity)
-    out["penetration_cm"] = {side: {f"{f:g}H": 100.0 * lengths[f * H]
-                                    if math.isfinite(lengths[f * H]) else "inf"
-                                    for f in HEIGHTS}
-                             for side, lengths in pen.items()}
-    speed = np.sqrt(np.sum(run.v[idx] ** 2, axis=1)) / run.v0
-    bulk = speed[:, 1:-1, 1:-1, 1:]  # cells with no face on a wall (the top layer is free)
-    out["speed_over_v0"] = {"mean": float(speed.mean()), "max": float(speed.max())}
-    out["bulk_speed_over_v0"] = ({"mean": float(bulk.mean()), "max": float(bulk.max())}
-                                 if bulk.size else {"mean": None, "max": None})
-    out["dead_zone"] = {f"{100 * f:g}%": _dz_summary(dead_zone(run, f, window))
-                        for f in THRESHOLDS}
-    eps_w = run.eps[idx]
-    out["eps"] = {"min": float(eps_w.min()), "max": float(eps_w.max()),
-                  "min_end": obs["eps_min_end"], "max_end": obs["eps_max_end"],
-                  "min_all": float(run.eps.min()), "max_all": float(run.eps.max())}
-    out["centre_eps"], out["centre_eps_t0"] = obs["centre_eps"], obs["centre_eps_t0"]
-    total = run.eps.reshape(len(run.times), -1).sum(axis=1)
-    out["mass_drift"] = float((total[-1] - total[0]) / total[0])
-    if m.kind == "powder":
-        mu = effective_viscosity(run, idx)
-        q = np.percentile(mu, [25, 50, 75])
-        out["viscosity_Pa_s"] = {"q25": float(q[0]), "median": float(q[1]), "q75": float(q[2])}
-    return out
-
-
 def run_variant(name: str, grid: str = DEFAULT_GRID, *, cells=None, t_end: float | None = None,
                 out_dir=OUT_DIR, results_dir=RESULTS_DIR) -> dict:
     """Run (or continue, or skip when finished) one variant and write its record; returns
@@ -306,31 +200,21 @@ def run_variant(name: str, grid: str = DEFAULT_GRID, *, cells=None, t_end: float
         return _write(path, rec)
     out = Path(out_dir) / f"{name}-{label}.h5"
     out.parent.mkdir(parents=True, exist_ok=True)
-    done = out.is_file() and read_resume_point(out).t >= t_end * (1 - 1e-9)
     rec["output"] = str(out)
-    if not done:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            # compile (or load from the cache) this variant's kernels outside the timed run
-            Simulation(scene_for(overrides, [2, 6, 3], T / 256, T / 256), progress=False).run()
-            sim = Simulation(scene, out, progress=False, resume=out.is_file())
-        t0 = time.perf_counter()
-        try:
-            with np.errstate(all="ignore"):
-                sim.run()
-        except (SimulationUnstable, ConvergenceError, FloatingPointError) as exc:
-            rec.update(status="failed", reason=f"{type(exc).__name__}: {str(exc)[:300]}",
-                       wall_time_s=time.perf_counter() - t0)
+    if not output_complete(out, scene):
+        # compile (or load from the cache) this variant's kernels outside the timed run
+        warm_cache(scene)
+        row = run_in_process(f"{name}-{label}", scene, out)
+        if row["status"] != "done":
+            rec.update(status="failed", reason=str(row["error"])[:300],
+                       wall_time_s=row.get("worker_wall_s"))
             return _write(path, rec)
-    segments = read_output_segments(out)
+    info = output_info(out)
+    segments = list(info.get("segments", []))
     rec["wall_time_s"] = float(sum(s.get("wall_time_s", 0.0) for s in segments))
     rec["segments"] = len(segments)
-    storage = read_output(out)
-    try:
-        rec["counts"] = dict(storage.info.get("counts", {}))
-        rec["stop_reason"] = storage.info.get("stop_reason")
-    finally:
-        storage.close()
+    rec["counts"] = dict(info.get("counts", {}))
+    rec["stop_reason"] = info.get("stop_reason")
     rec.update(measure(out))
     rec["status"] = "ok"
     return _write(path, rec)

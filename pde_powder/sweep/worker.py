@@ -43,16 +43,28 @@ def _open(scene, out: Path):
 
 def run_task(task: dict) -> dict:
     """Run the variant ``task`` (name, scene_toml, output, observables, functions, window,
-    threads, hook) and return its row (status done / failed / interrupted, error,
-    observables, wall time, steps)."""
+    threads, hook) in this process and return its row (:func:`run_variant`)."""
     set_numba_threads(task.get("threads"))
+    from ..scene import scene_from_toml
+
+    return run_variant(task["name"], scene_from_toml(task["scene_toml"]), task["output"],
+                       observables=task.get("observables", ()), functions=task.get("functions"),
+                       window=task.get("window"), hook=task.get("hook"))
+
+
+def run_variant(name: str, scene, output, *, observables=(), functions=None,
+                window: float | None = None, hook=None) -> dict:
+    """Run ``scene`` into the file ``output`` in this process (continuing a half-written
+    output of the same scene, else starting it afresh), measure ``observables`` and
+    return the row: status done / failed / interrupted, error, observables, wall time
+    (s, all pieces of the file), steps, start (new / resumed / redone), warnings."""
     t0 = time.perf_counter()
-    row = {"name": task["name"], "status": STATUS_FAILED, "error": None,
+    row = {"name": name, "status": STATUS_FAILED, "error": None,
            "host": socket.gethostname(), "pid": os.getpid()}
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            _run(task, row)
+            _run(scene, Path(output), row, list(observables), functions, window, hook)
         row["warnings"] = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
     except KeyboardInterrupt as exc:  # RunInterrupted as well: the output is kept
         row.update(status=STATUS_INTERRUPTED, error=str(exc) or "interrupted")
@@ -66,17 +78,16 @@ def run_task(task: dict) -> dict:
     return row
 
 
-def _run(task: dict, row: dict) -> None:
-    from ..scene import scene_from_toml
+def _run(scene, out: Path, row: dict, observables, functions, window, hook) -> None:
+    import numpy as np
+
     from .measures import output_info
     from .observables import RunContext, evaluate
 
-    scene = scene_from_toml(task["scene_toml"])
-    out = Path(task["output"])
     sim, row["start"] = _open(scene, out)
-    hook = task.get("hook")
     extra = list(hook(sim) or ()) if hook is not None else []
-    result = sim.run(extra_trackers=extra)
+    with np.errstate(all="ignore"):  # the guard judges the states, not floating-point flags
+        result = sim.run(extra_trackers=extra)
     info = output_info(out)
     counts = info.get("counts", {}) or result.info.get("counts", {})
     row.update(status=STATUS_DONE,
@@ -84,11 +95,12 @@ def _run(task: dict, row: dict) -> None:
                                  or result.wall_time),
                steps=counts.get("steps", result.info.get("solver", {}).get("steps")),
                dt_s=sim.dt, limits_s=dict(sim.limits))
-    ctx = RunContext(out, scene, task.get("window"),
-                     trackers={n: list(t.values) for n, t in result.trackers.items()}, sim=sim)
-    row["observables"], errors = evaluate(task["observables"], ctx, task.get("functions"))
-    if errors:
-        row["observable_errors"] = errors
+    if observables:
+        ctx = RunContext(out, scene, window, sim=sim,
+                         trackers={n: list(t.values) for n, t in result.trackers.items()})
+        row["observables"], errors = evaluate(observables, ctx, functions)
+        if errors:
+            row["observable_errors"] = errors
 
 
 def serve(conn, threads: int | None = None) -> None:
