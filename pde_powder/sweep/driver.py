@@ -209,7 +209,9 @@ class Sweep:
                             [v.name for v in self.variants].index(tasks[0]["name"])].overrides))
                 runner = (LocalPool(jobs, threads) if dask is None
                           else DaskRunner(dask, jobs, threads))
-                runner.run(tasks, report, started)
+                from ..run_control import terminate_as_interrupt
+                with terminate_as_interrupt():  # SIGTERM stops the sweep as Ctrl-C does
+                    runner.run(tasks, report, started)
         except KeyboardInterrupt:
             for r in rows:
                 if r["status"] == "running":

@@ -173,7 +173,9 @@ class DaskRunner:
     def __init__(self, address: str, jobs: int = 2, threads: int | None = None):
         self.address = address
         self.jobs = max(1, int(jobs))
-        self.threads = threads or threads_per_worker(self.jobs)
+        # a remote worker's cores are its own: it keeps the NUMBA_NUM_THREADS of its job
+        # unless ``threads`` is given
+        self.threads = threads or (threads_per_worker(self.jobs) if address == "local" else None)
 
     def run(self, tasks: list[dict], report, started=None) -> None:
         """As :meth:`LocalPool.run`; interrupted tasks are cancelled (a variant's output
@@ -184,7 +186,7 @@ class DaskRunner:
 
         cluster = None
         if self.address == "local":
-            with _environment(NUMBA_NUM_THREADS=self.threads):
+            with _environment(NUMBA_NUM_THREADS=self.threads):  # the nannies' environment
                 cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1,
                                        processes=True, dashboard_address=None,
                                        env={"NUMBA_NUM_THREADS": str(self.threads)})

@@ -104,7 +104,13 @@ def _run(scene, out: Path, row: dict, observables, functions, window, hook) -> N
 
 
 def serve(conn, threads: int | None = None) -> None:
-    """A pool worker's loop: receive a task, send back its row, until None arrives."""
+    """A pool worker's loop: receive a task, send back its row, until None arrives.
+
+    Ctrl-C at a terminal reaches every process of the group: the worker ignores SIGINT
+    and is stopped by the SIGTERM that the pool sends (a run takes it as Ctrl-C), so one
+    signal, not two, reaches a run that is storing its last state."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     set_numba_threads(threads)
     try:
         while True:
