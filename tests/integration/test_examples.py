@@ -184,3 +184,25 @@ def test_long_run_in_pieces_tiny(tmp_path):
     np.testing.assert_allclose(data[:, 0].sum(axis=(1, 2, 3)), data[0, 0].sum(), rtol=1e-13)
     # run again: nothing left to do, the file is unchanged
     assert len(module.run_in_pieces(0.03, 0.01, over, out, log=lambda *_: None)) == 3
+
+
+def test_sweep_gdot_min_tiny(tmp_path):
+    """The example's sweep at a tiny size on 2 workers: every variant done, the files the
+    docstring names written, mass conserved, and the mean speed higher at a 1000 times
+    higher strain-rate floor (it lowers the viscosity of the slowly sheared powder)."""
+    module = load_example("sweep_gdot_min")
+    doc = module.__doc__ or ""
+    for part in ("What it shows", "How to run", "How long it takes", "examples/sweep_gdot_min.py"):
+        assert part in doc
+    assert callable(module.main)
+    sweep = module.setup({"grid.cells": TINY, "run.t_end": 0.11, "run.save_every": 0.0275},
+                         factors=(0.1, 100.0))
+    result = sweep.run(tmp_path / "sweep", jobs=2, progress=False)
+    assert [r["status"] for r in result.rows] == ["done", "done"]
+    for name in ("sweep.json", "sweep.csv", "sweep.toml"):
+        assert (tmp_path / "sweep" / name).is_file()
+    assert len(result.plots) == len(module.OBSERVABLES)
+    low, high = (r["observables"] for r in result.rows)
+    for o in (low, high):
+        assert abs(o["mass_drift"]) < 1e-12
+    assert high["mean_speed_over_v0"] > low["mean_speed_over_v0"]

@@ -58,7 +58,7 @@ def test_ctrl_c_keeps_what_finished_and_the_rerun_continues(tmp_path):
     while _states(first) < 3 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.2)
     assert proc.poll() is None, proc.communicate()
-    os.kill(proc.pid, signal.SIGINT)  # the sweep's process only (its own session)
+    os.kill(proc.pid, signal.SIGINT)  # to the sweep process alone, not its workers
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     rows = {r["name"]: r for r in json.loads((out / "sweep.json").read_text())["variants"]}
