@@ -125,11 +125,15 @@ def run_data(sim: Simulation, times: np.ndarray, data: np.ndarray) -> RunData:
                    scene=sim.scene)
 
 
-def observables(sim: Simulation, times: np.ndarray, data: np.ndarray, window: float) -> dict:
+def observables(sim: Simulation, times: np.ndarray, data: np.ndarray, window: float,
+                before: float = 0.0) -> dict:
     """The sensitivity observables (module docstring) of the stored states ``data``
-    (nt, 4, ...) at ``times`` (s) over the last ``window`` s."""
+    (nt, 4, ...) at ``times`` (s) over the last ``window`` s, reaching ``before`` s further
+    back: a file stores the state due on a wall switch that much before it
+    (:func:`on_save_grid`), and a window that starts at a switch takes that state."""
     run = run_data(sim, times, data)
     v0 = run.v0
+    window = window + before
     out: dict = {}
     for frac in DEAD_FRACTIONS:
         dz = dead_zone(run, threshold_fraction=frac, window=window)
@@ -179,7 +183,8 @@ def file_observables(path, window: float | None = None, regular_only: bool = Tru
     data = np.concatenate([run.eps[keep, None], run.v[keep]], axis=1)
     times = times[keep]
     window = (run.period or math.inf) if window is None else float(window)
-    out = observables(sim, times, data, window)
+    out = observables(sim, times, data, window, sim.before_switch if regular_only else 0.0)
+    out["window_reach_s"] = window + (sim.before_switch if regular_only else 0.0)
     ic = tuple(out["centre_cell"])
     out["centre_eps_t0"] = float(sim.state0.data[(0,) + ic])
     out["centre_eps_change"] = out["centre_eps"] - out["centre_eps_t0"]
@@ -247,13 +252,14 @@ def _dz_summary(dz) -> dict:
 def measure(path, window: float | None = None) -> dict:
     """The wall study's observables of the output file ``path`` over its last ``window`` s
     (default one wall period): see :mod:`benchmarks.wall_study` and docs/results.md. The
-    states are those that :func:`file_observables` keeps."""
+    states and the window are those of :func:`file_observables`."""
     obs = file_observables(path, window)
     full = load_run(path)
     keep = np.isin(full.times, np.asarray(obs["stored_times_used"]))
     run = RunData(**{**full.__dict__, "times": full.times[keep], "eps": full.eps[keep],
                      "v": full.v[keep]})
     scene, m = run.scene, run.scene.material
+    window = obs["window_reach_s"] if math.isfinite(obs["window_reach_s"]) else None
     idx = window_indices(run, window)
     out: dict = {"window_s": [float(run.times[idx[0]]), float(run.times[idx[-1]])],
                  "t_final_s": float(run.times[-1]), "stored_states": int(len(run.times))}

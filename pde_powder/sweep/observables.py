@@ -129,11 +129,17 @@ class RunContext:
             return float(self.window)
         return float(self.run.period) if self.run.period else math.inf
 
+    @property
+    def reach_s(self) -> float:
+        """The window (s) reaching back to the state stored just before a wall switch at
+        its start (see :func:`pde_powder.sweep.measures.observables`)."""
+        return self.window_s + self.sim.before_switch
+
     @cached_property
     def in_window(self):
         """Boolean mask of the run's stored states inside the window."""
         from .measures import window_mask
-        return window_mask(self.run.times, self.window_s)
+        return window_mask(self.run.times, self.reach_s)
 
     @cached_property
     def forces(self) -> dict:
@@ -249,7 +255,7 @@ def dead_zone_height(ctx: RunContext, fraction: str = "") -> float:
     import numpy as np
 
     from ..viz.deadzone import dead_zone
-    dz = dead_zone(ctx.run, _fraction("threshold", fraction, 0.05), ctx.window_s)
+    dz = dead_zone(ctx.run, _fraction("threshold", fraction, 0.05), ctx.reach_s)
     return float(np.mean(dz.height))
 
 
@@ -259,7 +265,7 @@ def dead_fraction(ctx: RunContext, fraction: str = "") -> float:
     import numpy as np
 
     from ..viz.deadzone import dead_zone
-    dz = dead_zone(ctx.run, _fraction("threshold", fraction, 0.05), ctx.window_s)
+    dz = dead_zone(ctx.run, _fraction("threshold", fraction, 0.05), ctx.reach_s)
     return float(np.mean(dz.mask))
 
 
