@@ -61,11 +61,11 @@ def run_variant(name: str, scene, output, *, observables=(), functions=None,
     t0 = time.perf_counter()
     row = {"name": name, "status": STATUS_FAILED, "error": None,
            "host": socket.gethostname(), "pid": os.getpid()}
+    caught: list = []
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             _run(scene, Path(output), row, list(observables), functions, window, hook)
-        row["warnings"] = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
     except KeyboardInterrupt as exc:  # RunInterrupted as well: the output is kept
         row.update(status=STATUS_INTERRUPTED, error=str(exc) or "interrupted")
     except Exception as exc:
@@ -74,6 +74,7 @@ def run_variant(name: str, scene, output, *, observables=(), functions=None,
         row["error"] = f"{kind}: {exc}"
         if not isinstance(exc, (SimulationUnstable, ValueError)):
             row["traceback"] = traceback.format_exc(limit=6)
+    row["warnings"] = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
     row["worker_wall_s"] = time.perf_counter() - t0
     return row
 

@@ -128,3 +128,18 @@ def test_rerun_skips_finished_and_continues_the_killed_variant(first):
         times = f["times"][:]
     assert np.allclose(times, [0, 0.01, 0.02, 0.03, 0.04, 0.05], atol=1e-9)
     assert abs(row["observables"]["mass_drift"]) < 1e-12
+
+
+def test_unstable_variant_is_recorded_with_the_guard_message(tmp_path):
+    """Explicit Euler at 5 ms, far above its stability limits (viscous 1.4e-7 s, acoustic
+    1.6e-3 s on this grid), blows up: the instability guard stops the run and the row says
+    so, with the warning the run gave; the base scene's variant beside it finishes."""
+    sweep = Sweep("paper-box", variants=[
+        {"run.stepper": "euler", "run.adaptive": False, "run.dt": 5e-3}, {}],
+        set=BASE[:3], observables=["centre_eps"])
+    result = sweep.run(tmp_path, jobs=1, progress=False, plots=False)
+    bad, good = result.rows
+    assert bad["status"] == "failed" and bad["error"].startswith("unstable run: ")
+    assert "simulation unstable" in bad["error"] and "eps_max" in bad["error"]
+    assert any("stability limit" in w for w in bad["warnings"])
+    assert good["status"] == "done"
