@@ -3,10 +3,12 @@
 ``Sweep(scene, vary={...}).run("DIR", jobs=2)`` validates every variant, warms the numba
 cache, runs the variants (local pool or dask) and writes ``DIR/<variant>.h5``,
 ``DIR/sweep.json``, ``DIR/sweep.csv``, ``DIR/sweep.toml`` (the sweep file) and
-``DIR/plots/``. Rerunning it skips the finished variants (status done in sweep.json, every
-observable measured, and the output file complete: a run that ended successfully at
-run.t_end, written by the variant's scene), continues or redoes unfinished ones, and
-retries failed ones only with ``retry_failed``.
+``DIR/plots/``. Rerunning it skips the finished variants (status done in sweep.json and
+the output file complete: a run that ended successfully at run.t_end, written by the
+variant's scene), measuring from their files any observable they lack (a new one, or all
+after a change of window; a ``tracker:`` one needs the run, so the variant runs again);
+it continues or redoes unfinished ones, and retries failed ones only with
+``retry_failed``.
 """
 
 from __future__ import annotations
@@ -131,7 +133,25 @@ class Sweep:
         if _comparable(old.get("base_scene", {})) != _comparable(scene_to_dict(self.base)):
             raise SceneError(f"{folder} holds a sweep of another base scene "
                              f"({folder / 'sweep.json'}); choose another --out folder")
-        return {r["name"]: r for r in old.get("variants", [])}
+        same_window = old.get("window_s") == self.window
+        return {r["name"]: {**r, "observables": r.get("observables") if same_window else {}}
+                for r in old.get("variants", [])}
+
+    def _measure_missing(self, row: dict, scene: Scene, out: Path) -> bool:
+        """Measure the observables that the finished ``row`` lacks (new ones, or all after
+        a change of window) from its file; False when one needs the run's trackers."""
+        have = dict(row.get("observables") or {})
+        missing = [o for o in self.observables if o not in have]
+        if not missing:
+            return True
+        if any(o.startswith("tracker:") for o in missing):
+            return False
+        from .observables import RunContext, evaluate
+        values, errors = evaluate(missing, RunContext(out, scene, self.window))
+        row["observables"] = {**have, **values}
+        if errors:
+            row["observable_errors"] = {**row.get("observable_errors", {}), **errors}
+        return True
 
     def _plan(self, folder: Path, retry_failed: bool):
         """(rows, tasks, skipped): the row of each variant as it stands, the tasks to run."""
@@ -145,9 +165,9 @@ class Sweep:
             if v.scene is None:
                 rows.append({**base, "status": STATUS_FAILED, "error": f"SceneError: {v.error}"})
                 continue
-            if old is not None and old.get("status") == STATUS_DONE and all(
-                    (old.get("observables") or {}).get(o, "absent") != "absent"
-                    for o in self.observables) and output_complete(out, v.scene):
+            if (old is not None and old.get("status") == STATUS_DONE
+                    and output_complete(out, v.scene)
+                    and self._measure_missing(old, v.scene, out)):
                 rows.append({**old, **base})
                 skipped.append(v.name)
                 continue

@@ -128,6 +128,16 @@ def test_rerun_skips_finished_and_continues_the_killed_variant(first):
         times = f["times"][:]
     assert np.allclose(times, [0, 0.01, 0.02, 0.03, 0.04, 0.05], atol=1e-9)
     assert abs(row["observables"]["mass_drift"]) < 1e-12
+    # a new observable is measured from the files: nothing runs, nothing is rewritten
+    more = Sweep("paper-box", vary={"material.gdot_min": GDOT}, set=BASE,
+                 observables=[*OBSERVABLES, "mean_speed"]).run(out, progress=False)
+    assert more.ran == [] and len(more.skipped) == 3
+    assert {n: os.stat(out / n).st_mtime_ns for n in done} == mtimes
+    for r in more.rows[:3]:
+        with h5py.File(out / r["output"], "r") as f:
+            speed = np.sqrt(np.sum(f["data"][:, 1:] ** 2, axis=1))
+        assert r["observables"]["mean_speed"] == pytest.approx(float(speed.mean()), rel=1e-12)
+        assert r["observables"]["centre_eps"] == retry.row(r["name"])["observables"]["centre_eps"]
 
 
 def test_unstable_variant_is_recorded_with_the_guard_message(tmp_path):
