@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import tomllib
 from pathlib import Path
 
@@ -22,7 +23,8 @@ continues unfinished ones; --retry-failed also reruns the failed ones."""
 def add_parser(sub) -> None:
     """Add the ``sweep`` subcommand to the subparsers ``sub`` of ``pde-powder``."""
     s = sub.add_parser("sweep", help="run a parameter sweep of a scene (local pool or dask)",
-                       description=USAGE)
+                       description=USAGE,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("scene", help="built-in scene, scene TOML file or sweep file")
     s.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="a varied key and its values (repeatable)")

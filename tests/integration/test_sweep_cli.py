@@ -30,6 +30,9 @@ def test_cli_sweep_table_and_exit_codes(tmp_path, capsys):
     rows = json.loads((out / "sweep.json").read_text())["variants"]
     assert [r["status"] for r in rows] == ["done", "failed"]
     assert main(args) == 1 and "skipped as finished" in capsys.readouterr().out
+    # the folder's sweep file is the same sweep: run from it, nothing runs again
+    assert main(["sweep", str(out / "sweep.toml"), "--out", str(out), "--quiet"]) == 1
+    assert "(0 run, 1 skipped as finished)" in capsys.readouterr().out
     assert main(["sweep", "paper-box", "--vary", "material.no_such=1", "--out",
                  str(tmp_path / "x")]) == 2
     assert main(["sweep", "paper-box", *SMALL, "--vary", "run.t_end=0.02", "--observable",
