@@ -205,6 +205,8 @@ def run_variant(name: str, grid: str = DEFAULT_GRID, *, cells=None, t_end: float
         # compile (or load from the cache) this variant's kernels outside the timed run
         warm_cache(scene)
         row = run_in_process(f"{name}-{label}", scene, out)
+        if row["status"] == "interrupted":  # the output is kept: a rerun continues it
+            raise KeyboardInterrupt(f"{row['error']}; continue it with: {rec['command']}")
         if row["status"] != "done":
             rec.update(status="failed", reason=str(row["error"])[:300],
                        wall_time_s=row.get("worker_wall_s"))
