@@ -75,6 +75,8 @@ def run_variant(name: str, scene, output, *, observables=(), functions=None,
         if not isinstance(exc, (SimulationUnstable, ValueError)):
             row["traceback"] = traceback.format_exc(limit=6)
     row["warnings"] = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
+    numba = sys.modules.get("numba")
+    row["numba_threads"] = numba.config.NUMBA_NUM_THREADS if numba is not None else None
     row["worker_wall_s"] = time.perf_counter() - t0
     return row
 

@@ -75,6 +75,8 @@ def test_bad_value_and_killed_worker_are_recorded_and_the_others_finish(first):
     assert not (root / "out" / rows[-1.0]["output"]).exists()
     for g in GDOT[:2]:
         assert rows[g]["steps"] > 0 and rows[g]["wall_time_s"] > 0
+        # two workers share the cores: each got cores // 2 numba threads
+        assert rows[g]["numba_threads"] == max(1, os.cpu_count() // 2)
     assert sorted(p.name for p in (root / "out" / "plots").iterdir()) == sorted(
         o.replace(":", "_") + ".png" for o in OBSERVABLES)
 
