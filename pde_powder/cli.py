@@ -13,7 +13,8 @@
                                                  with run --out CKPT.h5 --resume)
     pde-powder plot FILE.h5 [--time T] [--out DIR] [--threshold F]
     pde-powder sweep SCENE --vary KEY=V1,V2 ... --out DIR [--jobs N] [--dask ADDRESS]
-                                                 a parameter sweep (pde-powder sweep -h)
+                                                 a parameter sweep (pde-powder sweep -h);
+                                                 exit 1 when a variant failed
 
 Exit codes: 0 done, 2 bad input (named in the message), 3 unstable run (output kept),
 130 stopped by Ctrl-C or SIGTERM (output kept; the message gives the command that
