@@ -14,6 +14,7 @@ it continues or redoes unfinished ones, and retries failed ones only with
 from __future__ import annotations
 
 import datetime
+import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -101,6 +102,14 @@ class Sweep:
         overrides = self.explicit if self.explicit is not None else _spec.expand(self.vary, self.zip)
         self.variants = _spec.make_variants(self.base, overrides)
         check_observables(self.observables, {v.name: v.scene for v in self.variants if v.scene})
+        for what, obj in (("hook", hook), *functions(self.observables).items()):
+            try:  # the workers receive them pickled: refuse what cannot travel, here
+                pickle.dumps(obj)
+            except Exception as exc:
+                label = "hook" if what == "hook" else f"observable {what}"
+                raise SceneError(f"{label}: {obj!r} cannot be sent to a worker process ({exc}); "
+                                 "define it at the top level of an importable module or "
+                                 "script (not a lambda or a local function)") from None
 
     @classmethod
     def from_file(cls, path: str | Path, **kwargs) -> "Sweep":

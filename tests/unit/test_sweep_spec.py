@@ -81,6 +81,20 @@ def test_bad_variant_is_kept_with_its_message_and_bad_observables_refused():
         Sweep("paper-box", vary={"run.t_end": [0.01]}, observables=["dead_zone_height:2"])
 
 
+def test_what_cannot_reach_a_worker_is_refused_before_any_run():
+    from pde_powder.sweep import register_observable
+    from pde_powder.sweep.observables import OBSERVABLES
+
+    with pytest.raises(SceneError, match="hook.*cannot be sent"):
+        Sweep("paper-box", vary={"run.t_end": [0.01]}, hook=lambda sim: [])
+    register_observable("local_one")(lambda ctx: 1.0)
+    try:
+        with pytest.raises(SceneError, match="observable local_one.*cannot be sent"):
+            Sweep("paper-box", vary={"run.t_end": [0.01]}, observables=["local_one"])
+    finally:
+        del OBSERVABLES["local_one"]
+
+
 def test_importing_the_package_imports_neither_numba_nor_py_pde():
     code = ("import sys, pde_powder.sweep, pde_powder.sweep.cli; "
             "assert not {'numba', 'pde'} & set(sys.modules), sorted(sys.modules)")
