@@ -12,10 +12,15 @@
     pde-powder checkpoint FILE.h5 CKPT.h5        keep only the last state (to continue
                                                  with run --out CKPT.h5 --resume)
     pde-powder plot FILE.h5 [--time T] [--out DIR] [--threshold F]
+    pde-powder trackers | info | export | movie FILE.h5 ...
+                                                 tracker series, what a file holds, the
+                                                 ParaView sidecar, a movie of a plane
+                                                 (pde_powder/cli_output.py)
 
 Exit codes: 0 done, 2 bad input (named in the message), 3 unstable run (output kept),
-130 stopped by Ctrl-C or SIGTERM (output kept; the message gives the command that
-continues it). Quote --set values for your shell, e.g. --set 'grid.cells=[6,40,9]'.
+4 stopped at the wall-clock limit (run.wall_limit, --wall-limit; output kept and
+resumable), 130 stopped by Ctrl-C or SIGTERM (output kept; the message gives the command
+that continues it). Quote --set values for your shell, e.g. --set 'grid.cells=[6,40,9]'.
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ def _cmd_run(args) -> int:
     from .scene import SceneError, load_scene
 
     scene = load_scene(args.scene, args.set)  # validates before anything compiles
+    from .cli_output import live_options
     from .simulation import RunInterrupted, Simulation
 
     out = None if args.no_out else (args.out if args.out is not None else f"{scene.name}.h5")
@@ -52,7 +58,8 @@ def _cmd_run(args) -> int:
         raise SceneError("--resume and --overwrite: choose one (continue the file or "
                          "replace it)")
     sim = Simulation(scene, out, progress=False if args.quiet else None, resume=args.resume,
-                     overwrite=args.overwrite or args.explain)  # --explain writes nothing
+                     overwrite=args.overwrite or args.explain,  # --explain writes nothing
+                     **live_options(args, scene))
     out = sim.output  # None as well when diagnostics.fields = []
     if args.explain:
         print(sim.explain())
@@ -66,9 +73,10 @@ def _cmd_run(args) -> int:
     except RunInterrupted as err:
         if err.output is None:
             raise
-        raise RunInterrupted(f"run interrupted; output so far kept in {err.output}. "
-                             f"Continue it with --resume:\n  {resume_command(args, err.output)}",
-                             err.output) from None
+        what = "run interrupted" if type(err) is RunInterrupted else str(err).split(";")[0]
+        raise type(err)(f"{what}; output so far kept in {err.output}. "
+                        f"Continue it with --resume:\n  {resume_command(args, err.output)}",
+                        err.output) from None
     summary = {
         "scene": scene.name,
         "output": str(out) if out is not None else None,
@@ -156,6 +164,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--overwrite", action="store_true",
                    help="replace an existing output file")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    from .cli_output import add_output_commands, add_run_options
+
+    add_run_options(r)
     r.set_defaults(func=_cmd_run)
 
     c = sub.add_parser("checkpoint", help="copy a run's output file keeping only its last "
@@ -171,6 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--threshold", type=float, default=0.05,
                    help="dead zone: |v| below this fraction of v0 over the last period")
     q.set_defaults(func=_cmd_plot)
+    add_output_commands(sub)
     return p
 
 
@@ -192,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
         return 3
     except KeyboardInterrupt as err:
         print(f"pde-powder: {err or 'interrupted'}", file=sys.stderr)
-        return 130
+        return getattr(err, "exit_code", 130)  # 4: the wall-clock limit (WallLimitReached)
 
 
 if __name__ == "__main__":

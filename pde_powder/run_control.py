@@ -22,7 +22,11 @@ from pde.trackers.interrupts import InterruptsBase
 from threadpoolctl import threadpool_limits
 
 from .diagnostics import RunProgress, SimulationUnstable, make_tracker
+from .diagnostics.live import live_trackers
+from .diagnostics.probes import probe_tracker
 from .io import append_state, mark_output, open_output, stored_fields
+from .io.tracker_records import TrackerRecorder, write_csv
+from .io.xdmf import write_xdmf
 from .scene import scene_to_toml
 from .stepping import make_solver
 from .stepping.semi_implicit import is_interrupt
@@ -88,6 +92,13 @@ class RunInterrupted(KeyboardInterrupt):
     def __init__(self, message: str, output: Path | None = None):
         super().__init__(message)
         self.output = output
+
+
+class WallLimitReached(RunInterrupted):
+    """A run stopped at its wall-clock limit (``run.wall_limit``), its output file closed,
+    marked and resumable; ``output`` is its path (None without a file)."""
+
+    exit_code = 4  # of pde-powder run
 
 
 class RunTimes(InterruptsBase):
@@ -208,6 +219,8 @@ def run_simulation(sim, extra_trackers=(), solver_options: dict | None = None) -
     interval = sim.tracker_interval()
     trackers = {name: make_tracker(name, sim.pde, sim.interrupts(interval, until_end=True))
                 for name in scene.diagnostics.trackers}
+    if scene.diagnostics.probes:
+        trackers["probes"] = probe_tracker(sim, sim.interrupts(interval, until_end=True))
     guard = trackers.get("instability_guard")
     ordered = ([guard] if guard else []) + [t for n, t in trackers.items()
                                              if n != "instability_guard"]
@@ -216,8 +229,12 @@ def run_simulation(sim, extra_trackers=(), solver_options: dict | None = None) -
     if sim.output is not None:
         storage = open_output(sim.output, scene_to_toml(scene), fields=sim.fields,
                               planes=sim.planes, append=resumed)
+        # tracker records and XDMF views go into the storage's own kill-safe changes
+        storage.hooks.insert(0, TrackerRecorder(trackers, sim.output, sim.t_start, resumed))
         ordered.append(storage.tracker(sim.store_times(),
                                        transformation=stored_transformation(sim)))
+    live, wall_limit = live_trackers(sim, trackers, interval)
+    ordered.extend(live)
     ordered.extend(extra_trackers)
     adaptive_semi = run.adaptive and sim.stepper.name == "semi-implicit"
     if sim.progress:
@@ -263,9 +280,15 @@ def run_simulation(sim, extra_trackers=(), solver_options: dict | None = None) -
         failure = (guard.failure if guard is not None else None) or solver_failure
         # py-pde ends its loop itself on an interrupt between steps
         interrupted = interrupted or controller.info.get("stop_reason") == INTERRUPTED_PYPDE
+        stopped = wall_limit.stopped_at if wall_limit is not None else None
         _snap_to_t_end(controller, run.t_end, sim.dt)
         if storage is not None:
-            finish_output(sim, storage, controller, failure, wall, interrupted)
+            finish_output(sim, storage, controller, failure, wall, interrupted or bool(stopped),
+                          stopped=stopped)
+    if stopped and not interrupted and not failure:
+        where = (f"; output kept in {sim.output}, continue it with resume=True "
+                 f"(pde-powder run SCENE --out {sim.output} --resume)" if sim.output else "")
+        raise WallLimitReached(f"{wall_limit.message}{where}", sim.output)
     if interrupted:
         where = (f"; output so far kept in {sim.output}, continue it with resume=True "
                  f"(pde-powder run SCENE --out {sim.output} --resume)" if sim.output else "")
@@ -297,10 +320,13 @@ def stored_transformation(sim):
     return stored_fields(sim.fields) if sim.planes is None else sim.planes.transformation
 
 
-def finish_output(sim, storage, controller, failure, wall, interrupted=False) -> None:
+def finish_output(sim, storage, controller, failure, wall, interrupted=False,
+                  stopped=None) -> None:
     """Close the output file of a run and record how it ended (segments, stop reason,
     counts; see :func:`pde_powder.io.mark_output`), after storing the last accepted
-    state of an interrupted adaptive semi-implicit run."""
+    state of an interrupted adaptive semi-implicit run, or ``stopped`` (``{"t", "data"}``,
+    the state where the wall-clock limit stopped the run); then rewrite the XDMF sidecar
+    and the tracker CSV."""
     info = controller.info
     before = sim.resumed_from.segments if sim.resumed_from is not None else []
     n = len(storage)
@@ -312,6 +338,7 @@ def finish_output(sim, storage, controller, failure, wall, interrupted=False) ->
     # interrupt (Ctrl-C): it is stored too, so a resume loses none of the piece's work
     solver_info = getattr(controller.solver, "info", {})
     last = solver_info.get("interrupted_at") if interrupted else None
+    last = stopped if stopped is not None else last
     keep_last = (last is not None and failure is None
                  and (t_stored is None or last["t"] > t_stored + 1e-12 * max(1.0, last["t"])))
     if keep_last:
@@ -324,7 +351,7 @@ def finish_output(sim, storage, controller, failure, wall, interrupted=False) ->
         segment["nonlinear"] = sim.scene.run.nonlinear
     meta = {
         "segments": [*before, segment],
-        "stop_reason": failure or (STOP_INTERRUPTED if interrupted
+        "stop_reason": failure or (STOP_INTERRUPTED if interrupted and stopped is None
                                    else info.get("stop_reason", "unknown")),
         "successful": failure is None and not interrupted and bool(info.get("successful", False)),
         # one time for "how far": the segment's end when known, else the last stored state
@@ -352,3 +379,5 @@ def finish_output(sim, storage, controller, failure, wall, interrupted=False) ->
         stored = state if transform is None else transform(state, last["t"])
         append_state(sim.output, stored.data, last["t"])
     mark_output(sim.output, meta)
+    write_xdmf(sim.output)
+    write_csv(sim.output)

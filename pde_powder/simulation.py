@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 import warnings
 from pathlib import Path
 
@@ -58,6 +59,9 @@ class Simulation:
             :attr:`RESUME_MAY_CHANGE` may differ)
         overwrite: replace an existing ``output`` file; without it (and without
             ``resume``) an existing file is refused before anything is compiled
+        live: print a line per tracker interval (``"all"`` or tracker names), live_plot:
+            a PNG kept up to date, wall_limit: s of wall time (default run.wall_limit);
+            see :mod:`pde_powder.diagnostics.live`
 
     Before any array of the grid is allocated, the run's memory is estimated
     (:func:`~pde_powder.preflight.check_memory`) and the output path checked.
@@ -71,12 +75,17 @@ class Simulation:
     #: they are solved to (run.nonlinear and run.preconditioner only change how a step's
     #: systems are solved, so a long run can continue with a faster solver)
     RESUME_MAY_CHANGE = ("run.t_end", "diagnostics.progress", "description", "run.nonlinear",
-                         "run.preconditioner")
+                         "run.preconditioner", "run.wall_limit")
 
     def __init__(self, scene: Scene, output: str | Path | None = None, *,
                  progress: bool | None = None, rate: str = "numba", resume: bool = False,
-                 overwrite: bool = False):
+                 overwrite: bool = False, live=None, live_plot=None,
+                 wall_limit: float | None = None):
+        self.created = time.monotonic()  # the wall-clock limit counts from here
         self.scene = scene
+        # --live / --live-plot / --wall-limit (pde_powder.diagnostics.live)
+        self.live, self.live_plot = live, live_plot
+        self.wall_limit = wall_limit if wall_limit is not None else scene.run.wall_limit
         run = scene.run
         # diagnostics.fields = [] asks for no output: no file is written at all
         self.fields = scene.diagnostics.fields

@@ -52,6 +52,14 @@ class DiagnosticTracker(TrackerBase):
     def start(self, field) -> None:
         """Hook called once before the first step."""
 
+    def persist(self) -> dict:
+        """What a resumed run needs to go on measuring as the unbroken run does (JSON
+        values; stored with the tracker's records, :mod:`pde_powder.io.tracker_records`)."""
+        return {}
+
+    def restore(self, state: dict) -> None:
+        """Take back what :meth:`persist` returned, before the run starts."""
+
     def measure(self, field, t: float):
         raise NotImplementedError
 
@@ -74,8 +82,18 @@ class MassDriftTracker(DiagnosticTracker):
     name = "mass_drift"
     quantity = "relative mass drift"
 
+    _mass0 = None  # kg, the mass at the start of the whole run when resumed
+
     def start(self, field) -> None:
-        self.mass0 = self.model.mass(field)
+        self.mass0 = self.model.mass(field) if self._mass0 is None else self._mass0
+
+    def persist(self) -> dict:
+        return {"mass0_kg": float(self.mass0)}
+
+    def restore(self, state: dict) -> None:
+        # a resumed run measures the drift against the mass at t = 0, not at the resume
+        if state.get("mass0_kg") is not None:
+            self._mass0 = float(state["mass0_kg"])
 
     def measure(self, field, t):
         return (self.model.mass(field) - self.mass0) / self.mass0

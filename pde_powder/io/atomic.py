@@ -16,9 +16,10 @@ change starts from the spare: renamed to ``<path>.next``, brought up to date (th
 appended since, copied as their compressed chunks, and the attributes) and changed. A
 spare is only ever a complete committed version, because a file being changed is always
 named ``.next`` and a ``.next`` left by a kill is deleted, never reused. Supported
-changes: appending rows to the file's datasets and setting attributes (what py-pde's
-FileStorage and :mod:`pde_powder.io.storage` do); anything else found in the spare makes
-it be rebuilt by a copy of ``path``.
+changes: appending rows to the file's datasets, adding groups and small datasets (the
+tracker records, the views of :mod:`pde_powder.io.xdmf`) and setting attributes (what
+py-pde's FileStorage and :mod:`pde_powder.io.storage` do); anything else found in the
+spare (e.g. rows dropped) makes it be rebuilt by a copy of ``path``.
 """
 
 from __future__ import annotations
@@ -78,23 +79,38 @@ def _rows_chunked(ds: h5py.Dataset) -> bool:
     return ds.chunks is not None and ds.chunks[0] == 1 and ds.chunks[1:] == ds.shape[1:]
 
 
-def _catch_up(dst: h5py.File, src: h5py.File) -> bool:
+def _catch_up(dst: h5py.Group, src: h5py.Group) -> bool:
     """Make ``dst`` (an earlier version of ``src``) equal ``src``: append the rows ``src``
-    has beyond it, set its attributes. False when ``dst`` is not such a version."""
+    has beyond it, copy the objects it has and ``dst`` lacks (e.g. a new group of tracker
+    records, a virtual dataset of a new stored state), set its attributes, in every group.
+    False when ``dst`` is not such a version."""
     names = list(src)
-    if sorted(dst) != sorted(names):
+    if not set(dst) <= set(names):
         return False
-    pairs = [(dst[name], src[name]) for name in names]
-    for a, b in pairs:
-        if not (isinstance(a, h5py.Dataset) and isinstance(b, h5py.Dataset)
-                and a.ndim >= 1 and _same_layout(a, b) and a.shape[0] <= b.shape[0]):
-            return False
-    if "times" in names:
-        a, b = pairs[names.index("times")]
+    if "times" in names and "times" in dst:
+        a, b = dst["times"], src["times"]
         n = a.shape[0]
-        if not np.array_equal(a[:n], b[:n]):
+        if not (isinstance(a, h5py.Dataset) and a.shape[0] <= b.shape[0]
+                and np.array_equal(a[:n], b[:n])):
             return False
-    for a, b in pairs:
+    for name in names:
+        b = src[name]
+        if name not in dst:
+            src.copy(b, dst, name)  # small: new records, views (no field data)
+            continue
+        a = dst[name]
+        if isinstance(b, h5py.Group):
+            if not (isinstance(a, h5py.Group) and _catch_up(a, b)):
+                return False
+            continue
+        if not (isinstance(a, h5py.Dataset) and isinstance(b, h5py.Dataset)):
+            return False
+        if a.is_virtual or b.is_virtual:
+            if not (a.is_virtual and b.is_virtual and a.shape == b.shape):
+                return False
+            continue  # a view: its mapping does not change once made
+        if not (a.ndim >= 1 and _same_layout(a, b) and a.shape[0] <= b.shape[0]):
+            return False
         n, m = a.shape[0], b.shape[0]
         if n == m:
             continue

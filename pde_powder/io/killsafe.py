@@ -29,6 +29,11 @@ class KillSafeStorage(pde.FileStorage):
     write_mode: "truncate" (a new file replaces ``filename`` when writing starts) or
     "append" (states are added to the file's). ``len``, ``times`` and ``data`` read the
     file; while writing they read the last committed state of it.
+
+    ``hooks``: objects whose ``on_start(f, append)`` (when writing starts) and
+    ``on_write(f)`` (with every stored state and when writing ends) add to the open change
+    ``f`` of the file (e.g. :class:`~pde_powder.io.tracker_records.TrackerRecorder`), and
+    whose ``committed(path)`` runs after each committed change (e.g. a sidecar file).
     """
 
     def __init__(self, filename: str | Path, *, info: dict | None = None,
@@ -48,6 +53,18 @@ class KillSafeStorage(pde.FileStorage):
             super().__init__(str(filename), info=info, write_mode=write_mode,
                              keep_opened=False, check_mpi=False)
         self._stored = None  # number of committed states while writing
+        self.hooks: list = []
+
+    def _run_hooks(self, f, start: bool | None = None) -> None:
+        for hook in self.hooks:
+            if start is not None and hasattr(hook, "on_start"):
+                hook.on_start(f, start)
+            hook.on_write(f)
+
+    def _committed(self) -> None:
+        for hook in self.hooks:
+            if hasattr(hook, "committed"):
+                hook.committed(self.filename)
 
     # -- reading -----------------------------------------------------------------
     def __len__(self) -> int:
@@ -85,6 +102,7 @@ class KillSafeStorage(pde.FileStorage):
                 f.create_dataset("data", shape=(0, *shape), maxshape=(None, *shape),
                                  chunks=(1, *shape), dtype=self._dtype, **kw)
                 hdf_write_attributes(f, self.info)
+                self._run_hooks(f, start=False)
             self._stored = 0
             self.write_mode = "append"  # a later start_writing adds to this file
         else:
@@ -96,7 +114,9 @@ class KillSafeStorage(pde.FileStorage):
                                    int(self.info.get("data_length", len(f["times"]))))
                 self.info["data_length"] = self._stored
                 hdf_write_attributes(f, self.info)
+                self._run_hooks(f, start=True)
         self._is_writing = True
+        self._committed()
 
     def _append_data(self, data: np.ndarray, time: float) -> None:
         """Store one state as one committed change of the file."""
@@ -113,8 +133,10 @@ class KillSafeStorage(pde.FileStorage):
                     ds.resize(n + 1, axis=0)
                 ds[n] = value
             hdf_write_attributes(f, {"data_length": n + 1})
+            self._run_hooks(f)
         self._stored = n + 1
         self.info["data_length"] = n + 1
+        self._committed()
 
     def end_writing(self) -> None:
         """Write every attribute (py-pde's info, e.g. the controller's) and delete the
@@ -124,6 +146,8 @@ class KillSafeStorage(pde.FileStorage):
         self._close_reader()
         with atomic.update(self.filename, keep_spare=False) as f:
             hdf_write_attributes(f, self.info)
+            self._run_hooks(f)
         atomic.remove_side_files(self.filename)
+        self._committed()
         self._is_writing = False
         self._stored = None

@@ -30,7 +30,7 @@ import h5py
 import numpy as np
 import pde
 
-from . import atomic
+from . import atomic, xdmf
 from .killsafe import KillSafeStorage
 
 AXES = ("x", "y", "z")
@@ -131,10 +131,13 @@ def open_output(path: str | Path, scene_toml: str, fields=("eps", "v"),
     versions, the names of the stored fields and, for a plane file, the planes; with
     ``append`` it keeps the file's states and attributes and adds to them (a resumed run).
     The file survives a hard kill at any moment with every state stored before it (see
-    :mod:`pde_powder.io.killsafe`)."""
+    :mod:`pde_powder.io.killsafe`); it gets the XDMF views and the sidecar ``.xdmf``
+    (:mod:`pde_powder.io.xdmf`)."""
     path = Path(path)
     if append:
-        return KillSafeStorage(path, write_mode="append")
+        storage = KillSafeStorage(path, write_mode="append")
+        storage.hooks.append(xdmf.XdmfWriter())
+        return storage
     path.parent.mkdir(parents=True, exist_ok=True)
     info = {
         "layout": "state" if planes is None else "planes",
@@ -146,7 +149,9 @@ def open_output(path: str | Path, scene_toml: str, fields=("eps", "v"),
     }
     if planes is not None:
         info.update(planes.info)
-    return KillSafeStorage(path, info=info, write_mode="truncate")
+    storage = KillSafeStorage(path, info=info, write_mode="truncate")
+    storage.hooks.append(xdmf.XdmfWriter())  # the ParaView sidecar, with every state
+    return storage
 
 
 def read_output(path: str | Path) -> pde.FileStorage:
@@ -288,6 +293,8 @@ def append_state(path: str | Path, data: np.ndarray, t: float) -> None:
             f[name][n] = value
         if "data_length" in f.attrs:
             f.attrs["data_length"] = json.dumps(n + 1)
+        if xdmf.GROUP in f:
+            xdmf.add_views(f)
 
 
 def write_checkpoint(src: str | Path, dst: str | Path) -> float:

@@ -45,6 +45,7 @@ __all__ = [
     "Run",
     "Model",
     "Plane",
+    "Probe",
     "Diagnostics",
     "Scene",
     "plane_cell",
@@ -281,6 +282,8 @@ class Run:
     dt_max: float | None = None
     dt_min: float = 1e-9
     backend: str = "numpy"
+    #: s of wall time after which the run stops cleanly, resumable (None: no limit)
+    wall_limit: float | None = None
 
 
 @dataclass(frozen=True)
@@ -313,6 +316,15 @@ class Plane:
 
 
 @dataclass(frozen=True)
+class Probe:
+    """A point ``at`` = (x, y, z) (m, inside the box) where the tracker ``probes``
+    records eps and v under ``name`` (see :mod:`pde_powder.diagnostics.probes`)."""
+
+    name: str
+    at: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
 class Diagnostics:
     """Tracker names, tracker interval ``every`` (s; None = save_every/10),
     whether to show a progress bar, the fields written to the output file
@@ -325,6 +337,7 @@ class Diagnostics:
     progress: bool = True
     fields: tuple[str, ...] = STORED_FIELDS
     planes: tuple[Plane, ...] = ()
+    probes: tuple[Probe, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,14 @@ def _fields(obj: Any) -> dict:
             if getattr(obj, f.name) is not None}
 
 
+def _diagnostics(d) -> dict:
+    out = {**_fields(d), "planes": [_fields(p) for p in d.planes],
+           "probes": [_fields(p) for p in d.probes]}
+    if not d.probes:  # left out when empty: the scene listings stay as they are
+        del out["probes"]
+    return out
+
+
 def scene_to_dict(scene: Scene) -> dict:
     """Plain nested dict of a scene (tuples -> lists, None fields omitted),
     in TOML table order; ``scene_from_dict`` inverts it."""
@@ -39,7 +47,6 @@ def scene_to_dict(scene: Scene) -> dict:
         "walls": {side: _fields(wall) for side, wall in scene.walls.items()},
         "initial": _fields(scene.initial),
         "run": _fields(scene.run),
-        "diagnostics": {**_fields(scene.diagnostics),
-                        "planes": [_fields(p) for p in scene.diagnostics.planes]},
+        "diagnostics": _diagnostics(scene.diagnostics),
         "model": _fields(scene.model),
     }

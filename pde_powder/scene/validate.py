@@ -62,6 +62,7 @@ from .classes import (
     plane_cell,
 )
 from .errors import SceneError
+from .validate_output import probes, wall_limit
 
 _logger = logging.getLogger("pde_powder.scene")
 
@@ -278,6 +279,7 @@ def _run(value: Any) -> Run:
         nonlinear=_choice("run.nonlinear", t.get("nonlinear", d.nonlinear), NONLINEAR_SOLVERS),
         dt_max=None if t.get("dt_max") is None else _positive("run.dt_max", t["dt_max"], "s"),
         dt_min=_positive("run.dt_min", t.get("dt_min", d.dt_min), "s"),
+        wall_limit=wall_limit("run.wall_limit", t.get("wall_limit")),
     )
 
 
@@ -367,6 +369,7 @@ def _diagnostics(value: Any, size: tuple[float, float, float],
         progress=_bool("diagnostics.progress", t.get("progress", True)),
         fields=fields,
         planes=_planes(t.get("planes", ()), size, cells, fields),
+        probes=probes(t.get("probes", ()), size),
     )
 
 

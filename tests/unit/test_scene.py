@@ -141,7 +141,7 @@ def test_unknown_key_nested():
     assert msg == ("unknown scene key 'run.t_ned'; allowed keys in [run]: adaptive, backend, "
                    "cfl, dt, dt_max, dt_min, linear_rtol, nonlinear, picard_max, picard_tol, "
                    "preconditioner, "
-                   "pressure, pressure_theta, save_every, stepper, t_end, tolerance")
+                   "pressure, pressure_theta, save_every, stepper, t_end, tolerance, wall_limit")
     d = powder()
     d["walls"]["y_lo"]["sped"] = 1.0
     msg = error_of(d)
