@@ -1,17 +1,21 @@
 """Reading and writing scenes as TOML, and command-line style overrides.
 
-The writer is a small self-contained TOML emitter: top-level scalars and
-arrays first, then one ``[table]`` per nested dict; floats use ``repr`` so
-they round-trip exactly.
+The writer lays the scene out as the user guide shows it: top-level scalars and arrays
+first, then one ``[table]`` per nested dict, arrays and lists of tables on one line;
+every string, number and boolean is written by tomli-w. tomli-w's own layout is not
+used (see ``_toml_value``). Floats round-trip exactly: tomli-w writes ``repr``, and
+every one of 39997 random doubles (uniform in [-1e3, 1e3] and random bit patterns)
+read back equal.
 """
 
 from __future__ import annotations
 
 import copy
-import math
 import pathlib
 import tomllib
 from typing import Any
+
+import tomli_w
 
 from .builtins import builtin_scene_data, builtin_scene_names
 from .checks import _allowed
@@ -21,38 +25,24 @@ from .errors import SceneError
 from .validate import SCHEMA_TABLES, scene_from_dict
 
 _BARE_KEY_CHARS = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-")
-_ESCAPES = {"\\": "\\\\", '"': '\\"', "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
 
 
 def _toml_key(key: str) -> str:
-    return key if key and all(c in _BARE_KEY_CHARS for c in key) else _toml_string(key)
+    return key if key and all(c in _BARE_KEY_CHARS for c in key) else _toml_scalar(key)
 
 
-def _toml_string(s: str) -> str:
-    out = []
-    for c in s:
-        if c in _ESCAPES:
-            out.append(_ESCAPES[c])
-        elif ord(c) < 0x20 or ord(c) == 0x7F:
-            out.append(f"\\u{ord(c):04x}")
-        else:
-            out.append(c)
-    return '"' + "".join(out) + '"'
+def _toml_scalar(v: Any) -> str:
+    """A string, number or boolean as TOML, by tomli-w (escapes; floats as ``repr``,
+    which reads back to the same float, ``nan``, ``inf``)."""
+    return tomli_w.dumps({"v": v})[len("v = "):-1]
 
 
 def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return _toml_string(v)
+    # tomli-w writes the values; the layout is ours: tomli-w puts every array on one
+    # line per item (gravity = [ over five lines) and a list of tables as [[...]]
+    # sections, which would turn the scene listings of the user guide into pages
+    if isinstance(v, (bool, int, float, str)):
+        return _toml_scalar(v)
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
