@@ -93,9 +93,12 @@ def _catch_up(dst: h5py.Group, src: h5py.Group) -> bool:
         if not (isinstance(a, h5py.Dataset) and a.shape[0] <= b.shape[0]
                 and np.array_equal(a[:n], b[:n])):
             return False
+    have = set(dst)
+    if src.attrs.get("views") == 1:  # immutable members (pde_powder.io.xdmf): new ones only
+        names = [name for name in names if name not in have]
     for name in names:
         b = src[name]
-        if name not in dst:
+        if name not in have:
             src.copy(b, dst, name)  # small: new records, views (no field data)
             continue
         a = dst[name]

@@ -1,13 +1,15 @@
 """Tracker time series in the output file (group ``trackers``) and in a CSV beside it.
 
 Layout: one group ``trackers/<name>`` per tracker, with a dataset ``t`` (s, shape (n,))
-and one float64 dataset per column (shape (n,)). A tracker's value is flattened into
+and a float64 dataset ``values`` of shape (n, number of columns), whose attribute
+``columns`` (JSON) names its columns. A tracker's value is flattened into
 columns by :func:`flatten`: a number (or a bool, 1.0 / 0.0) is the column ``value``; a
 dict gives one column per key, nested keys joined by ``.``; a list of three numbers
 gives the keys ``x``, ``y``, ``z``, any other list ``0``, ``1``, ...; None is NaN. E.g.
 ``wall_force`` gives ``x_lo.x``, ``x_lo.y``, ..., ``probes`` ``wall_top.eps``,
-``wall_top.v_x``. A column that appears later in a run holds NaN before. The group's
-attributes (JSON) are ``quantity``, ``unit`` and ``state`` (what a resumed run needs to
+``wall_top.v_x``. A column that appears later in a run holds NaN before (the dataset is
+widened, a change that copies the file once). The group's attributes (JSON) are
+``quantity``, ``unit`` and ``state`` (what a resumed run needs to
 go on measuring as the unbroken run does, e.g. ``mass_drift``'s mass at t = 0).
 
 The records are written by :class:`TrackerRecorder` inside the changes the kill-safe
@@ -16,7 +18,9 @@ storage makes anyway (with every stored state and when writing ends, see
 the records up to its start time and appends the later ones, so every time is recorded
 once. py-pde's :class:`pde.FileStorage` ignores the group. The CSV ``<out>.trackers.csv``
 (``run.h5`` -> ``run.trackers.csv``) has a column ``t_s`` and one column
-``<tracker>.<column>`` per column (``<tracker>`` alone for a number), one row per time.
+``<tracker>.<column>`` per column (``<tracker>`` alone for a number), one row per time;
+it is rewritten (atomically) at most every :data:`CSV_EVERY_S` s of wall time while the
+run goes and when it ends.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import io
 import json
 import math
 import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -36,7 +41,9 @@ import numpy as np
 GROUP = "trackers"
 SCALAR = "value"
 #: records are appended in chunks of this many rows
-CHUNK_ROWS = 256
+CHUNK_ROWS = 64
+#: s of wall time between rewrites of the CSV while a run goes (it is read from the file)
+CSV_EVERY_S = 10.0
 
 
 def flatten(value: Any, prefix: str = "") -> dict[str, float]:
@@ -100,8 +107,11 @@ def read_series(f: h5py.File) -> dict[str, TrackerSeries]:
         return out
     for name, group in f[GROUP].items():
         times = np.asarray(group["t"], dtype=float)
-        cols = {c: np.asarray(group[c], dtype=float) for c in _attr(group, "columns", [])
-                if c in group}
+        cols = {}
+        if "values" in group:
+            values = group["values"]
+            table = np.asarray(values, dtype=float).reshape(len(times), -1)
+            cols = {c: table[:, j] for j, c in enumerate(_attr(values, "columns", []))}
         out[name] = TrackerSeries(name, times, cols, _attr(group, "quantity", ""),
                                   _attr(group, "unit", ""), _attr(group, "state", None))
     return out
@@ -113,12 +123,21 @@ def read_tracker_records(path: str | Path) -> dict[str, TrackerSeries]:
         return read_series(f)
 
 
-def _grow(group, name: str, n: int) -> h5py.Dataset:
-    if name in group:
-        return group[name]
-    # a column that appears now: NaN for the rows before it
-    return group.create_dataset(name, data=np.full(n, math.nan), maxshape=(None,),
-                                chunks=(CHUNK_ROWS,))
+def _values(group, n: int, columns: list[str]) -> h5py.Dataset:
+    """The ``values`` dataset of a record group, widened to ``columns`` (NaN where a
+    column was not recorded yet)."""
+    old = group.get("values")
+    have = _attr(old, "columns", []) if old is not None else []
+    if old is not None and have == columns:
+        return old
+    table = np.full((n, len(columns)), math.nan)
+    if old is not None:
+        table[:, :len(have)] = np.asarray(old)[:n]
+        del group["values"]
+    ds = group.create_dataset("values", data=table, maxshape=(None, len(columns)),
+                              chunks=(CHUNK_ROWS, max(1, len(columns))))
+    ds.attrs["columns"] = json.dumps(columns)
+    return ds
 
 
 class TrackerRecorder:
@@ -140,6 +159,8 @@ class TrackerRecorder:
         self.csv = csv
         self._written = {name: 0 for name in trackers}  # values of each tracker handled
         self._floor = {name: -math.inf for name in trackers}  # last time in the file
+        self._columns: dict[str, list[str]] = {}
+        self._csv_at = -math.inf
         if resumed and self.path.is_file():
             for name, series in read_tracker_records(self.path).items():
                 if name in trackers and series.state and hasattr(trackers[name], "restore"):
@@ -154,7 +175,7 @@ class TrackerRecorder:
             times = np.asarray(group["t"])
             keep = int(np.searchsorted(times, self.t_start + tol, side="right"))
             if keep < len(times):  # records of an interrupted piece after its last state
-                for key in group:
+                for key in ("t", "values"):
                     group[key].resize(keep, axis=0)
             if name in self._floor and keep:
                 self._floor[name] = float(times[keep - 1])
@@ -165,6 +186,14 @@ class TrackerRecorder:
         for name, tracker in self.trackers.items():
             times, values = tracker.times, tracker.values
             start = self._written[name]
+            group = top.get(name)
+            if group is None:
+                group = top.create_group(name)
+                group.create_dataset("t", shape=(0,), maxshape=(None,), chunks=(CHUNK_ROWS,),
+                                     dtype=float)
+                group.attrs["quantity"] = json.dumps(getattr(tracker, "quantity", ""))
+                group.attrs["unit"] = json.dumps(getattr(tracker, "unit", ""))
+            self._persist(group, tracker)
             if start >= len(times):
                 continue
             floor = self._floor[name]
@@ -172,36 +201,39 @@ class TrackerRecorder:
             rows = [(t, flatten(v)) for t, v in zip(times[start:], values[start:])
                     if t > floor + tol]
             self._written[name] = len(times)
-            group = top.require_group(name)
-            if "t" not in group:
-                group.create_dataset("t", shape=(0,), maxshape=(None,), chunks=(CHUNK_ROWS,),
-                                     dtype=float)
-                group.attrs["quantity"] = json.dumps(getattr(tracker, "quantity", ""))
-                group.attrs["unit"] = json.dumps(getattr(tracker, "unit", ""))
-            if hasattr(tracker, "persist"):
-                try:
-                    group.attrs["state"] = json.dumps(tracker.persist())
-                except AttributeError:  # not started yet
-                    pass
             if not rows:
                 continue
             n = group["t"].shape[0]
-            columns = list(_attr(group, "columns", []))
+            columns = list(self._columns.get(name) or (
+                _attr(group["values"], "columns", []) if "values" in group else []))
             for _, cols in rows:
                 columns += [c for c in cols if c not in columns]
+            self._columns[name] = columns
             m = n + len(rows)
-            group.attrs["columns"] = json.dumps(columns)
-            for col in ["t", *columns]:
-                ds = _grow(group, col, n)
-                ds.resize(m, axis=0)
-                ds[n:m] = ([t for t, _ in rows] if col == "t"
-                           else [cols.get(col, math.nan) for _, cols in rows])
+            ds, t = _values(group, n, columns), group["t"]
+            ds.resize(m, axis=0)
+            t.resize(m, axis=0)
+            t[n:m] = [when for when, _ in rows]
+            ds[n:m] = [[cols.get(c, math.nan) for c in columns] for _, cols in rows]
             self._floor[name] = float(rows[-1][0])
 
+    def _persist(self, group, tracker) -> None:
+        if not hasattr(tracker, "persist"):
+            return
+        try:
+            state = json.dumps(tracker.persist())
+        except AttributeError:  # not started yet
+            return
+        if group.attrs.get("state") != state:
+            group.attrs["state"] = state
+
     def committed(self, path: Path) -> None:
-        """Called after each committed change: rewrite the CSV."""
-        if self.csv:
+        """Called after each committed change: rewrite the CSV (at most every
+        :data:`CSV_EVERY_S` s; :func:`write_csv` at the end of the run)."""
+        now = time.monotonic()
+        if self.csv and now - self._csv_at >= CSV_EVERY_S:
             write_csv(path)
+            self._csv_at = now
 
 
 def csv_text(series: dict[str, TrackerSeries]) -> str:

@@ -129,12 +129,17 @@ def add_views(f: h5py.File) -> None:
     planes = data.shape[1] // per
     block = int(np.prod(data.shape[2:]))  # cells of one plane (or of the state)
     src = h5py.VirtualSource(".", "data", shape=data.shape, dtype=data.dtype)
+    have = {}
+    for name in fields:
+        views = group.require_group(name)
+        views.attrs["views"] = 1  # immutable members: a spare's catch-up skips them
+        have[name] = set(views)
     for k in range(n):
         row = 0
         for name in fields:
             width = 1 if name == "eps" else 3
             path = VIEW.format(field=name, k=k)
-            if path not in f:
+            if path.rsplit("/", 1)[1] not in have[name]:
                 shape = (planes * block,) if width == 1 else (planes * block, 3)
                 layout = h5py.VirtualLayout(shape=shape, dtype=data.dtype)
                 for p in range(planes):
@@ -166,8 +171,9 @@ def xdmf_text(f: h5py.File, h5_name: str) -> str:
             f'Format="HDF">{ref}:/{GROUP}/points</DataItem>\n   </Geometry>\n')
     out = ['<?xml version="1.0" ?>', '<Xdmf Version="3.0">', ' <Domain>',
            '  <Grid Name="run" GridType="Collection" CollectionType="Temporal">']
+    have = set(g[fields[0]]) if fields[0] in g else set()
     for k in range(n):
-        if VIEW.format(field=fields[0], k=k) not in f:
+        if f"{k:06d}" not in have:
             break
         out.append(f'  <Grid Name="t{k:06d}" GridType="Uniform">')
         out.append(mesh.rstrip("\n"))
@@ -204,8 +210,9 @@ def export_xdmf(path: str | Path) -> Path:
     path = Path(path)
     with h5py.File(path, "r") as f:
         n = min(f["times"].shape[0], f["data"].shape[0])
-        missing = GROUP not in f or any(
-            VIEW.format(field=_rows(f)[0][0], k=k) not in f for k in range(n))
+        field = _rows(f)[0][0]
+        have = set(f[GROUP][field]) if GROUP in f and field in f[GROUP] else set()
+        missing = any(f"{k:06d}" not in have for k in range(n))
     if missing:
         with atomic.update(path, keep_spare=False) as f:
             add_views(f)
