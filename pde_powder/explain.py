@@ -90,6 +90,10 @@ def explain(sim) -> str:
                      + ", ".join(scene.diagnostics.trackers))
     else:
         lines.append("trackers: none")
+    if scene.diagnostics.probes:  # tracker "probes": trilinear, clamped at the walls
+        lines.append(f"probes (every {interval:.4g} s, eps and v trilinear from the cell "
+                     "centres): " + ", ".join(f"{p.name} at {list(p.at)} m"
+                                              for p in scene.diagnostics.probes))
     lines.extend(explain_output(sim))
     return "\n".join(lines)
 
@@ -112,7 +116,10 @@ def explain_output(sim) -> list[str]:
     n_saves = stored_times(sim.t_start, run.t_end, run.save_every,
                            resumed=sim.resumed_from is not None)
     lines = [f"output: {sim.output}, fields {', '.join(sim.fields)}, every "
-             f"{run.save_every:.4g} s and at t_end ({n_saves} stored times)"]
+             f"{run.save_every:.4g} s and at t_end ({n_saves} stored times)",
+             f"  beside it: {sim.output.with_suffix('.xdmf').name} (opens in ParaView) and "
+             f"{sim.output.stem}.trackers.csv; the tracker series are also in the file "
+             "(group trackers)"]
     if sim.planes is None:
         lines.append(f"  stored: the full 3D fields on the {sim.grid.shape} grid "
                      f"({full} values per stored time; diagnostics.planes stores 2D "
