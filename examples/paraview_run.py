@@ -58,8 +58,10 @@ def screenshot(path, out, field="v", time=None):
     t = times[-1] if time is None else min(times, key=lambda s: abs(s - time))
     view = simple.CreateView("RenderView")
     view.ViewSize = [1200, 800]
+    view.UseColorPaletteForBackground = 0  # else the palette overrides Background
     view.Background = [1.0, 1.0, 1.0]
     view.OrientationAxesVisibility = 1
+    view.OrientationAxesLabelColor = [0.0, 0.0, 0.0]
     view.ViewTime = t
     display = simple.Show(reader, view)
     display.Representation = "Surface With Edges"
