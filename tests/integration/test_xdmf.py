@@ -5,6 +5,7 @@ import json
 import os
 import shutil
 import subprocess
+import time
 from pathlib import Path
 
 import h5py
@@ -160,14 +161,33 @@ def test_paraview_reads_the_sidecar_with_equal_values(writer, tmp_path):
     _check(np.array(d["times"]), np.array(d["centres"]), np.array(d["eps"]), np.array(d["v"]))
 
 
-@pytest.mark.skipif(_pvpython() is None or shutil.which("xvfb-run") is None,
-                    reason="pvpython and xvfb-run (packages paraview, xvfb) are not installed")
+def _xvfb_run(cmd, env):
+    """Run ``cmd`` with an X server of its own (Xvfb on a free display, waited for until
+    its socket exists: ``xvfb-run -a`` raced its own server here, 2 runs in 5)."""
+    n = next(k for k in range(150, 400) if not Path(f"/tmp/.X{k}-lock").exists())
+    xvfb = subprocess.Popen(["Xvfb", f":{n}", "-screen", "0", "1280x1024x24", "-nolisten", "tcp"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 30
+        while not Path(f"/tmp/.X11-unix/X{n}").exists():
+            assert time.monotonic() < deadline and xvfb.poll() is None, "Xvfb did not start"
+            time.sleep(0.1)
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=300,
+                              env={**env, "DISPLAY": f":{n}"})
+    finally:
+        xvfb.terminate()
+        xvfb.wait()
+
+
+@pytest.mark.skipif(_pvpython() is None or shutil.which("Xvfb") is None,
+                    reason="pvpython and Xvfb (packages paraview, xvfb) are not installed")
 def test_paraview_screenshot(tmp_path):
     out = write_state_file(tmp_path / "run.h5")
     png = tmp_path / "shot.png"
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
-    proc = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24", _pvpython(),
-                           str(SCRIPT), str(xdmf_path(out)), str(png)],
-                          capture_output=True, text=True, timeout=300, env=env)
+    for _ in range(3):  # a loaded machine: the new server may refuse its first client
+        proc = _xvfb_run([_pvpython(), str(SCRIPT), str(xdmf_path(out)), str(png)], env)
+        if "bad X server connection" not in proc.stderr:
+            break
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
