@@ -94,6 +94,8 @@ def explain(sim) -> str:
         lines.append(f"probes (every {interval:.4g} s, eps and v trilinear from the cell "
                      "centres): " + ", ".join(f"{p.name} at {list(p.at)} m"
                                               for p in scene.diagnostics.probes))
+    if getattr(sim, "wall_limit", None):
+        lines.append(f"wall-clock limit: {sim.wall_limit:g} s (stops before it, resumable)")
     lines.extend(explain_output(sim))
     return "\n".join(lines)
 

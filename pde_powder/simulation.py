@@ -24,7 +24,7 @@ from .diagnostics import TRACKERS, SimulationUnstable
 from .io import OutputLayoutError, plane_output, read_resume_point
 from .model import PowderFlowPDE, initial_state, make_grid
 from .run_control import (INTERRUPTED_PYPDE, STOP_INTERRUPTED, RunInterrupted, RunResult,
-                          RunTimes, run_simulation, terminate_as_interrupt)
+                          RunTimes, WallLimitReached, run_simulation, terminate_as_interrupt)
 from .scene import Scene, SceneError, plane_cells, scene_to_dict
 from .scene.toml_io import scene_from_toml
 from .stepping import choose_dt, resolve_stepper
@@ -32,8 +32,8 @@ from .stepping import choose_dt, resolve_stepper
 _logger = logging.getLogger(__name__)
 
 __all__ = ["INTERRUPTED_PYPDE", "MAX_STEPS", "PARALLEL_MIN_CELLS", "STOP_INTERRUPTED",
-           "RunInterrupted", "RunResult", "Simulation", "SimulationUnstable", "run_scene",
-           "terminate_as_interrupt"]
+           "RunInterrupted", "RunResult", "Simulation", "SimulationUnstable", "WallLimitReached",
+           "run_scene", "terminate_as_interrupt"]
 
 
 PARALLEL_MIN_CELLS = 20_000

@@ -30,7 +30,7 @@ import h5py
 import numpy as np
 import pde
 
-from . import atomic, xdmf
+from . import atomic, tracker_records, xdmf
 from .killsafe import KillSafeStorage
 
 AXES = ("x", "y", "z")
@@ -301,7 +301,8 @@ def write_checkpoint(src: str | Path, dst: str | Path) -> float:
     """Write ``dst``: a copy of the full-state output file ``src`` that keeps only its last
     stored state (with every attribute: scene, versions, segments, stop reason), compressed,
     so a long run can be kept small (e.g. in version control) and continued with ``resume``
-    from ``dst``; the dropped stored times (s) are recorded in the attribute
+    from ``dst``, with the tracker records and its own XDMF sidecar; the dropped stored
+    times (s) are recorded in the attribute
     ``checkpoint`` with the source's path. Returns the checkpoint's time (s). Raises
     OutputLayoutError for a file a run cannot continue from."""
     point = read_resume_point(src)  # checks the layout, and that a state is stored
@@ -328,4 +329,8 @@ def write_checkpoint(src: str | Path, dst: str | Path) -> float:
             "dropped_times_s": ([] if before is None else before["dropped_times_s"])
             + [float(t) for t in times[:-1]],
             "written": datetime.datetime.now(datetime.timezone.utc).isoformat()})
+        if tracker_records.GROUP in fin:  # small; a resume appends to them
+            fin.copy(fin[tracker_records.GROUP], fout, tracker_records.GROUP)
+        xdmf.add_views(fout)
+    xdmf.write_xdmf(dst)
     return point.t

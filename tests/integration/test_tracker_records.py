@@ -172,3 +172,17 @@ def test_mass_drift_restored_keeps_the_reference():
     tr = MassDriftTracker(model=None)
     tr.restore({"mass0_kg": 2.5})
     assert tr._mass0 == 2.5 and not math.isnan(tr._mass0)
+
+
+def test_a_checkpoint_keeps_the_records_and_gets_its_sidecar(whole, tmp_path):
+    from pde_powder.io import write_checkpoint
+    from pde_powder.io.xdmf import xdmf_path
+
+    _, out = whole
+    ckpt = tmp_path / "ckpt.h5"
+    assert write_checkpoint(out, ckpt) == pytest.approx(0.06)
+    a, b = read_tracker_records(ckpt), read_tracker_records(out)
+    for name in b:
+        np.testing.assert_array_equal(a[name].times, b[name].times)
+    assert a["mass_drift"].state == b["mass_drift"].state
+    assert xdmf_path(ckpt).read_text().count("<Time ") == 1
