@@ -23,10 +23,13 @@ LIVE_COUNTS = ("steps", "rejected", "picard_total", "newton_steps", "gmres_total
 
 
 def _solver_info(info: dict) -> tuple[float, dict]:
-    """(the last step in s, NaN if unknown; the semi-implicit stepper's counts)."""
+    """(the last step in s, NaN if unknown; the semi-implicit stepper's counts, or py-pde's
+    step count for its own steppers)."""
     solver = info.get("solver", {}) if info else {}
     semi = solver.get("semi_implicit", {}) or {}
     dt = semi.get("dt_last") or solver.get("dt")
+    if not semi and solver.get("steps") is not None:  # py-pde's explicit steppers
+        semi = {"steps": solver["steps"]}
     return (float(dt) if dt is not None else math.nan), semi
 
 
