@@ -80,9 +80,10 @@ class LiveTracker(TrackerBase):
 class LivePlotTracker(TrackerBase):
     """Keeps a PNG of the series of the trackers ``names`` (None: all numeric ones) up to
     date while the run goes: redrawn at its times, at most every ``min_wall`` s of wall
-    time (a redraw costs about a tenth of a second), and at the end of the run; each PNG
-    is written to ``<path>.tmp.png`` and renamed over ``path``, so a viewer never sees a
-    half-written one.
+    time and never more often than 20 times the last redraw's duration (a redraw takes
+    0.5-2.5 s on the 2-core VM, so the plot costs at most 5 % of the run), and at the end
+    of the run; each PNG is written to ``<path>.tmp.png`` and renamed over ``path``, so a
+    viewer never sees a half-written one.
 
     py-pde's PlotTracker draws the state's fields, not tracker series, hence this one."""
 
@@ -96,10 +97,11 @@ class LivePlotTracker(TrackerBase):
         self.names = names
         self.min_wall = float(min_wall)
         self._last = -math.inf
+        self._cost = 0.0  # s, the last redraw
         self.redraws = 0
 
     def handle(self, field, t: float) -> None:
-        if time.monotonic() - self._last >= self.min_wall:
+        if time.monotonic() - self._last >= max(self.min_wall, 20 * self._cost):
             self.draw()
 
     def finalize(self, info=None) -> None:
@@ -113,10 +115,12 @@ class LivePlotTracker(TrackerBase):
         series = {name: (tr.times, tr.values) for name, tr in self.trackers.items()
                   if self.names is None or name in self.names}
         tmp = self.path.with_name(f"{self.path.stem}.tmp{self.path.suffix or '.png'}")
+        start = time.monotonic()
         if plot_series(series, tmp):
             os.replace(tmp, self.path)
             self.redraws += 1
         self._last = time.monotonic()
+        self._cost = self._last - start
 
 
 class WallClockLimit(TrackerBase):
