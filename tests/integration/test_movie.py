@@ -87,3 +87,29 @@ def test_movie_bad_input(tmp_path, capsys):
     assert "outside the box" in capsys.readouterr().err
     assert main(["movie", str(path), "--plane", "w=1", "--out", str(tmp_path / "m.gif")]) == 2
     assert main(["movie", str(path), "--plane", "z=1cm", "--out", str(tmp_path / "m.avi")]) == 2
+
+
+def test_plane_file_frames_are_the_nearest_stored_plane(tmp_path):
+    from pde_powder.io import plane_output
+
+    scene = builtin_scene("paper-box").replace(box=Box(size=SIZE), grid=Grid(cells=CELLS))
+    grid = pde.CartesianGrid([(0.0, s) for s in SIZE], list(CELLS))
+    dz = SIZE[2] / CELLS[2]
+    planes = plane_output(grid, [(2, 0, 0.5 * dz), (2, 2, 2.5 * dz)])
+    path = tmp_path / "planes.h5"
+    storage = open_output(path, scene_to_toml(scene), planes=planes)
+    for k, t in enumerate(TIMES):
+        data = np.zeros((4, *CELLS))
+        data[0] = 0.55
+        data[1, :, :, 2] = np.arange(8)[:, None] + t  # v_x grows along x in layer 2
+        fc = pde.FieldCollection([pde.ScalarField(grid, data[0]), pde.VectorField(grid, data[1:])])
+        fc = planes.transformation(fc, t)
+        if k == 0:
+            storage.start_writing(fc)
+        storage.append(fc, t)
+    storage.end_writing()
+    storage.close()
+    times, frames, axes, faces, where = plane_frames(path, "vx", "z=1.4cm")  # nearest: layer 2
+    assert "cell 2" in where and axes == ["x", "y"]
+    np.testing.assert_array_equal(frames[-1][:, 0], np.arange(8) + 0.4)
+    np.testing.assert_allclose(faces[0], np.linspace(0, SIZE[0], 9), atol=1e-15)
