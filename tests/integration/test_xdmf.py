@@ -191,3 +191,39 @@ def test_paraview_screenshot(tmp_path):
             break
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("planes", [None, '[{axis = "y", index = 3}, {axis = "y", at = 0.2}]'])
+def test_a_run_gets_a_sidecar_that_equals_its_stored_states(planes, tmp_path):
+    from pde_powder.io import read_output, read_planes
+    from pde_powder.scene import load_scene
+    from pde_powder.simulation import Simulation
+
+    extra = [] if planes is None else [f"diagnostics.planes={planes}"]
+    scene = load_scene("paper-box", ["grid.cells=[3,16,5]", "run.save_every=0.01",
+                                     "run.t_end=0.02", "run.adaptive=false", "run.dt=0.0025",
+                                     *extra])
+    out = tmp_path / "run.h5"
+    Simulation(scene, out, progress=False).run()
+    points, blocks, times, eps, v = _read_meshio(xdmf_path(out))
+    centres = _cell_centres(points, blocks[0].data)
+    if planes is None:
+        st = read_output(out)
+        data = np.asarray(st.data)
+        np.testing.assert_array_equal(times, np.asarray(st.times))
+        st.close()
+        np.testing.assert_array_equal(eps, data[:, 0].reshape(len(times), -1))
+        np.testing.assert_array_equal(v, data[:, 1:].reshape(len(times), 3, -1).transpose(0, 2, 1))
+        # cell (i, j, k) of the C order sits at its centre
+        size = scene.box.size
+        i, j, k = np.unravel_index(np.arange(len(centres)), scene.grid.cells)
+        np.testing.assert_allclose(centres, np.stack([(i + 0.5) * size[0] / 3,
+                                                      (j + 0.5) * size[1] / 16,
+                                                      (k + 0.5) * size[2] / 5], axis=1))
+    else:
+        pd = read_planes(out)
+        np.testing.assert_array_equal(times, pd.times)
+        np.testing.assert_array_equal(eps, np.concatenate(
+            [p.eps.reshape(len(times), -1) for p in pd.planes], axis=1))
+        assert sorted(set(np.round(centres[:, 1], 12))) == sorted(
+            round(p.coordinate, 12) for p in pd.planes)
