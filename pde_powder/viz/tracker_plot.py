@@ -35,6 +35,9 @@ def plot_series(series: dict, out: str | Path, title: str = "") -> bool:
         for col, y in list(cols.items())[:12]:  # a legend of more lines is unreadable
             ax.plot(t, y, ".-", ms=3, label=name if col == SCALAR else col)
         ax.set_ylabel(name)
+        finite = np.concatenate([y[np.isfinite(y)] for y in cols.values()])
+        if finite.size and finite.min() > 0 and finite.max() > 1e3 * finite.min():
+            ax.set_yscale("log")  # e.g. stable_dt: limits decades apart
         if len(cols) > 1:
             ax.legend(fontsize=6, ncol=3)
         ax.grid(alpha=0.3)
