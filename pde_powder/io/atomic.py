@@ -96,6 +96,8 @@ def _catch_up(dst: h5py.Group, src: h5py.Group) -> bool:
     have = set(dst)
     if src.attrs.get("views") == 1:  # immutable members (pde_powder.io.xdmf): new ones only
         names = [name for name in names if name not in have]
+    elif src.attrs.get("records") == 1 and have == set(names):
+        return _catch_up_records(dst, src, names)
     for name in names:
         b = src[name]
         if name not in have:
@@ -131,6 +133,25 @@ def _catch_up(dst: h5py.Group, src: h5py.Group) -> bool:
     for key, value in new.items():
         if key not in old or not _equal(old[key], value):
             dst.attrs[key] = value
+    return True
+
+
+def _catch_up_records(dst: h5py.Group, src: h5py.Group, names) -> bool:
+    """The fast path of :func:`_catch_up` for a group of tracker records
+    (:mod:`pde_powder.io.tracker_records`): datasets that only grow by rows, and the one
+    attribute that changes, ``state``."""
+    for name in names:
+        a, b = dst[name], src[name]
+        n, m = a.shape[0], b.shape[0]
+        if a.shape[1:] != b.shape[1:] or n > m:
+            return False
+        if m > n:
+            a.resize(m, axis=0)
+            a[n:m] = b[n:m]
+    # the group's other attributes are written when it is made (and copied with it)
+    value = src.attrs.get("state")
+    if value is not None and not _equal(dst.attrs.get("state"), value):
+        dst.attrs["state"] = value
     return True
 
 

@@ -159,7 +159,7 @@ class TrackerRecorder:
         self.csv = csv
         self._written = {name: 0 for name in trackers}  # values of each tracker handled
         self._floor = {name: -math.inf for name in trackers}  # last time in the file
-        self._columns: dict[str, list[str]] = {}
+        self._columns: dict[str, list[str]] = {}  # columns of the rows written
         self._csv_at = -math.inf
         if resumed and self.path.is_file():
             for name, series in read_tracker_records(self.path).items():
@@ -191,6 +191,7 @@ class TrackerRecorder:
                 group = top.create_group(name)
                 group.create_dataset("t", shape=(0,), maxshape=(None,), chunks=(CHUNK_ROWS,),
                                      dtype=float)
+                group.attrs["records"] = 1  # rows only grow: pde_powder.io.atomic's fast path
                 group.attrs["quantity"] = json.dumps(getattr(tracker, "quantity", ""))
                 group.attrs["unit"] = json.dumps(getattr(tracker, "unit", ""))
             self._persist(group, tracker)
@@ -208,13 +209,16 @@ class TrackerRecorder:
                 _attr(group["values"], "columns", []) if "values" in group else []))
             for _, cols in rows:
                 columns += [c for c in cols if c not in columns]
-            self._columns[name] = columns
             m = n + len(rows)
-            ds, t = _values(group, n, columns), group["t"]
+            # the file's table has the columns of the rows written before (read once)
+            same = self._columns.get(name) == columns and "values" in group
+            ds = group["values"] if same else _values(group, n, columns)
+            t = group["t"]
             ds.resize(m, axis=0)
             t.resize(m, axis=0)
             t[n:m] = [when for when, _ in rows]
             ds[n:m] = [[cols.get(c, math.nan) for c in columns] for _, cols in rows]
+            self._columns[name] = columns
             self._floor[name] = float(rows[-1][0])
 
     def _persist(self, group, tracker) -> None:
