@@ -1,14 +1,19 @@
 """Open a run's XDMF sidecar in ParaView, headless: a screenshot, or the cell values.
 
-    pvpython examples/paraview_run.py run.xdmf out.png [--field v|eps] [--time T]
+What it shows: that ``run.xdmf`` beside ``run.h5`` opens in ParaView as it is: the
+chosen field (|v| for v) on the cells of the last stored time (or the time T, s), the box
+outlined, seen from an oblique angle, with a colour bar and the time; with ``--dump``, the
+time and the cell values of eps and v as ParaView read them, for every stored time (the
+test in tests/integration/test_xdmf.py compares them with the HDF5 file).
+
+How to run (under ParaView's pvpython, ``apt-get install paraview xvfb``, not under the
+project's Python; xvfb-run gives the X server ParaView renders on):
+
+    xvfb-run -a pvpython examples/paraview_run.py run.xdmf out.png [--field v|eps] [--time T]
     pvpython examples/paraview_run.py run.xdmf --dump values.json
 
-The screenshot shows the chosen field (|v| for v) on the cells of the last stored time
-(or the time T, s), the box outlined, seen from an oblique angle, with a colour bar and
-the time. ``--dump`` writes, for every stored time, the time and the cell values of eps
-and v as ParaView read them (the test in tests/integration/test_xdmf.py compares them
-with the HDF5 file). Runs under ParaView's pvpython (``apt-get install paraview``), not
-under the project's Python.
+How long it takes: about 10 s for a screenshot of the 5.6 mm paper box
+(docs/figures/paraview-run.png), most of it ParaView's start.
 """
 
 import argparse
