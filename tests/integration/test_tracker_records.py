@@ -186,3 +186,34 @@ def test_a_checkpoint_keeps_the_records_and_gets_its_sidecar(whole, tmp_path):
         np.testing.assert_array_equal(a[name].times, b[name].times)
     assert a["mass_drift"].state == b["mass_drift"].state
     assert xdmf_path(ckpt).read_text().count("<Time ") == 1
+
+
+def test_records_after_the_last_stored_state_are_redone_on_resume(whole, tmp_path):
+    # Ctrl-C at 0.025 s, between stored times (0.02, 0.03): the records of 0.025 s may be
+    # beyond the state a resume starts from; the resumed file has each time once and the
+    # unbroken run's values
+    from pde.trackers import CallbackTracker
+
+    from pde_powder.simulation import RunInterrupted
+
+    _, out_whole = whole
+    out = tmp_path / "cut.h5"
+
+    def stop(state, t):
+        if t >= 0.025 - 1e-12:
+            raise KeyboardInterrupt
+
+    with pytest.raises(RunInterrupted):
+        Simulation(_scene(0.06), out, progress=False).run([CallbackTracker(stop,
+                                                                           interrupts=0.005)])
+    assert read_tracker_records(out)["max_speed"].times[-1] == pytest.approx(0.025)
+    st = read_output(out)
+    assert float(st.times[-1]) == pytest.approx(0.02)  # the resume starts before the records end
+    st.close()
+    Simulation(_scene(0.06), out, progress=False, resume=True).run()
+    a, b = read_tracker_records(out), read_tracker_records(out_whole)
+    for name in b:
+        np.testing.assert_allclose(a[name].times, b[name].times, rtol=0, atol=1e-13)
+        for col in b[name].columns:
+            np.testing.assert_allclose(a[name].columns[col], b[name].columns[col],
+                                       rtol=1e-11, atol=1e-15, err_msg=f"{name}.{col}")
