@@ -132,6 +132,7 @@ class Simulation:
             self.planes = plane_output(self.grid, plane_cells(scene), self.fields,
                                        at=[p.at for p in scene.diagnostics.planes])
         self.progress = scene.diagnostics.progress if progress is None else progress
+        self.progress = self.progress and not live  # the live lines show how far it is
         if run.save_every > run.t_end - self.t_start and self.output is not None:
             _logger.warning("run.save_every = %g s is longer than the run (from %g s to "
                             "run.t_end = %g s): %s stores no state between its start and "
