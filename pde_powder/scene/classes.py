@@ -330,7 +330,8 @@ class Diagnostics:
     whether to show a progress bar, the fields written to the output file
     (``fields``: a subset of "eps", "v"; empty = no output file is written) and
     ``planes``: empty = the full 3D state is stored; otherwise only these 2D
-    slices (all normal to one axis) of the fields are stored."""
+    slices (all normal to one axis) of the fields are stored; ``probes``: points where
+    the tracker ``probes`` records eps and v."""
 
     trackers: tuple[str, ...] = DEFAULT_TRACKERS
     every: float | None = None
