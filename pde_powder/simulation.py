@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 import warnings
 from pathlib import Path
 
@@ -23,7 +24,7 @@ from .diagnostics import TRACKERS, SimulationUnstable
 from .io import OutputLayoutError, plane_output, read_resume_point
 from .model import PowderFlowPDE, initial_state, make_grid
 from .run_control import (INTERRUPTED_PYPDE, STOP_INTERRUPTED, RunInterrupted, RunResult,
-                          RunTimes, run_simulation, terminate_as_interrupt)
+                          RunTimes, WallLimitReached, run_simulation, terminate_as_interrupt)
 from .scene import Scene, SceneError, plane_cells, scene_to_dict
 from .scene.toml_io import scene_from_toml
 from .stepping import choose_dt, resolve_stepper
@@ -31,8 +32,8 @@ from .stepping import choose_dt, resolve_stepper
 _logger = logging.getLogger(__name__)
 
 __all__ = ["INTERRUPTED_PYPDE", "MAX_STEPS", "PARALLEL_MIN_CELLS", "STOP_INTERRUPTED",
-           "RunInterrupted", "RunResult", "Simulation", "SimulationUnstable", "run_scene",
-           "terminate_as_interrupt"]
+           "RunInterrupted", "RunResult", "Simulation", "SimulationUnstable", "WallLimitReached",
+           "run_scene", "terminate_as_interrupt"]
 
 
 PARALLEL_MIN_CELLS = 20_000
@@ -58,6 +59,9 @@ class Simulation:
             :attr:`RESUME_MAY_CHANGE` may differ)
         overwrite: replace an existing ``output`` file; without it (and without
             ``resume``) an existing file is refused before anything is compiled
+        live: print a line per tracker interval (``"all"`` or tracker names), live_plot:
+            a PNG kept up to date, wall_limit: s of wall time (default run.wall_limit);
+            see :mod:`pde_powder.diagnostics.live`
 
     Before any array of the grid is allocated, the run's memory is estimated
     (:func:`~pde_powder.preflight.check_memory`) and the output path checked.
@@ -71,12 +75,17 @@ class Simulation:
     #: they are solved to (run.nonlinear and run.preconditioner only change how a step's
     #: systems are solved, so a long run can continue with a faster solver)
     RESUME_MAY_CHANGE = ("run.t_end", "diagnostics.progress", "description", "run.nonlinear",
-                         "run.preconditioner")
+                         "run.preconditioner", "run.wall_limit")
 
     def __init__(self, scene: Scene, output: str | Path | None = None, *,
                  progress: bool | None = None, rate: str = "numba", resume: bool = False,
-                 overwrite: bool = False):
+                 overwrite: bool = False, live=None, live_plot=None,
+                 wall_limit: float | None = None):
+        self.created = time.monotonic()  # the wall-clock limit counts from here
         self.scene = scene
+        # --live / --live-plot / --wall-limit (pde_powder.diagnostics.live)
+        self.live, self.live_plot = live, live_plot
+        self.wall_limit = wall_limit if wall_limit is not None else scene.run.wall_limit
         run = scene.run
         # diagnostics.fields = [] asks for no output: no file is written at all
         self.fields = scene.diagnostics.fields
@@ -123,6 +132,7 @@ class Simulation:
             self.planes = plane_output(self.grid, plane_cells(scene), self.fields,
                                        at=[p.at for p in scene.diagnostics.planes])
         self.progress = scene.diagnostics.progress if progress is None else progress
+        self.progress = self.progress and not live  # the live lines show how far it is
         if run.save_every > run.t_end - self.t_start and self.output is not None:
             _logger.warning("run.save_every = %g s is longer than the run (from %g s to "
                             "run.t_end = %g s): %s stores no state between its start and "

@@ -30,7 +30,7 @@ import h5py
 import numpy as np
 import pde
 
-from . import atomic
+from . import atomic, tracker_records, xdmf
 from .killsafe import KillSafeStorage
 
 AXES = ("x", "y", "z")
@@ -131,10 +131,13 @@ def open_output(path: str | Path, scene_toml: str, fields=("eps", "v"),
     versions, the names of the stored fields and, for a plane file, the planes; with
     ``append`` it keeps the file's states and attributes and adds to them (a resumed run).
     The file survives a hard kill at any moment with every state stored before it (see
-    :mod:`pde_powder.io.killsafe`)."""
+    :mod:`pde_powder.io.killsafe`); it gets the XDMF views and the sidecar ``.xdmf``
+    (:mod:`pde_powder.io.xdmf`)."""
     path = Path(path)
     if append:
-        return KillSafeStorage(path, write_mode="append")
+        storage = KillSafeStorage(path, write_mode="append")
+        storage.hooks.append(xdmf.XdmfWriter())
+        return storage
     path.parent.mkdir(parents=True, exist_ok=True)
     info = {
         "layout": "state" if planes is None else "planes",
@@ -146,7 +149,9 @@ def open_output(path: str | Path, scene_toml: str, fields=("eps", "v"),
     }
     if planes is not None:
         info.update(planes.info)
-    return KillSafeStorage(path, info=info, write_mode="truncate")
+    storage = KillSafeStorage(path, info=info, write_mode="truncate")
+    storage.hooks.append(xdmf.XdmfWriter())  # the ParaView sidecar, with every state
+    return storage
 
 
 def read_output(path: str | Path) -> pde.FileStorage:
@@ -288,13 +293,16 @@ def append_state(path: str | Path, data: np.ndarray, t: float) -> None:
             f[name][n] = value
         if "data_length" in f.attrs:
             f.attrs["data_length"] = json.dumps(n + 1)
+        if xdmf.GROUP in f:
+            xdmf.add_views(f)
 
 
 def write_checkpoint(src: str | Path, dst: str | Path) -> float:
     """Write ``dst``: a copy of the full-state output file ``src`` that keeps only its last
     stored state (with every attribute: scene, versions, segments, stop reason), compressed,
     so a long run can be kept small (e.g. in version control) and continued with ``resume``
-    from ``dst``; the dropped stored times (s) are recorded in the attribute
+    from ``dst``, with the tracker records and its own XDMF sidecar; the dropped stored
+    times (s) are recorded in the attribute
     ``checkpoint`` with the source's path. Returns the checkpoint's time (s). Raises
     OutputLayoutError for a file a run cannot continue from."""
     point = read_resume_point(src)  # checks the layout, and that a state is stored
@@ -321,4 +329,8 @@ def write_checkpoint(src: str | Path, dst: str | Path) -> float:
             "dropped_times_s": ([] if before is None else before["dropped_times_s"])
             + [float(t) for t in times[:-1]],
             "written": datetime.datetime.now(datetime.timezone.utc).isoformat()})
+        if tracker_records.GROUP in fin:  # small; a resume appends to them
+            fin.copy(fin[tracker_records.GROUP], fout, tracker_records.GROUP)
+        xdmf.add_views(fout)
+    xdmf.write_xdmf(dst)
     return point.t

@@ -52,6 +52,7 @@ __all__ = [
     "Run",
     "Model",
     "Plane",
+    "Probe",
     "Diagnostics",
     "Scene",
     "plane_cell",
@@ -236,6 +237,8 @@ class Run:
     dt_max: float | None = None
     dt_min: float = 1e-9
     backend: str = "numpy"
+    #: s of wall time after which the run stops cleanly, resumable (None: no limit)
+    wall_limit: float | None = None
 
 
 @dataclass(frozen=True)
@@ -268,18 +271,29 @@ class Plane:
 
 
 @dataclass(frozen=True)
+class Probe:
+    """A point ``at`` = (x, y, z) (m, inside the box) where the tracker ``probes``
+    records eps and v under ``name`` (see :mod:`pde_powder.diagnostics.probes`)."""
+
+    name: str
+    at: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
 class Diagnostics:
     """Tracker names, tracker interval ``every`` (s; None = save_every/10),
     whether to show a progress bar, the fields written to the output file
     (``fields``: a subset of "eps", "v"; empty = no output file is written) and
     ``planes``: empty = the full 3D state is stored; otherwise only these 2D
-    slices (all normal to one axis) of the fields are stored."""
+    slices (all normal to one axis) of the fields are stored; ``probes``: points where
+    the tracker ``probes`` records eps and v."""
 
     trackers: tuple[str, ...] = DEFAULT_TRACKERS
     every: float | None = None
     progress: bool = True
     fields: tuple[str, ...] = STORED_FIELDS
     planes: tuple[Plane, ...] = ()
+    probes: tuple[Probe, ...] = ()
 
 
 @dataclass(frozen=True)
