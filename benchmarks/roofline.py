@@ -3,37 +3,30 @@ ceilings measured in the same run, and the fraction of each that the kernel reac
 
 ``python -m benchmarks roofline [--tiny]``
 
-Flops per cell, two independent counts:
-
-* ``twin`` (counted): :func:`pde_powder.physics.fv_kernel.evolution_rate_np`, the numpy
-  twin of the kernel, runs on arrays of the subclass :class:`Counted`, whose
-  ``__array_ufunc__`` adds up the elements of every float ufunc call (``reduce``: input
-  minus output elements) by category: ``addmul`` (add, subtract, multiply, negative,
-  square), ``div``, ``sqrt``, ``cmp`` (maximum, minimum, comparisons) and ``pow`` (power,
-  exp, log; several tens of flops each in libm, so kept apart and out of ``flops``);
-  ``np.where`` is counted as ``select``, not a flop. The twin's modules see a numpy proxy
-  whose creation functions (pad, empty, asarray, ...) return ``Counted`` arrays, so that
-  no intermediate escapes the count. ``flops = addmul + div + sqrt + cmp``.
-* ``kernel`` (by hand): the operations of the compiled loops of :mod:`.fv_reduced`
-  (:data:`KERNEL_OPS`: per face of :func:`_faces_along` with :mod:`.face_stencil` and the
-  laws of :mod:`.materials` / :mod:`.rheology`, per padded cell of ``cell_pressure``, per
-  cell of the divergence pass), loop-invariant constants (``0.25/dx``, ``sin^2 phi``,
-  ``rho_s c^2``) left out, ghost fills left out (boundary only). The twin does the same
-  arithmetic with a few extras (:data:`TWIN_EXTRAS_PER_FACE`: the full 3x3 ``sym(grad
-  v)``, ``+ 0.0`` on the off-diagonal stress rows, J2 through the mean); ``cross_check``
-  compares ``kernel + extras * faces`` with the twin's count on the same grid.
+Flops per cell, two independent counts (:mod:`benchmarks._roofline_counts` says how):
+``twin``, counted by running :func:`pde_powder.physics.fv_kernel.evolution_rate_np` on
+arrays that count their float ufunc calls element by element, and ``kernel``, counted by
+hand in the compiled source (:data:`~benchmarks._roofline_counts.KERNEL_OPS`). The twin
+does the same arithmetic plus a few known extras per face; ``cross_check`` compares
+``kernel + extras * faces`` with the twin's count on the same grid (the residue: the
+ghost fills, left out of the hand count). ``flops = addmul + div + sqrt + cmp``, each 1;
+``pow`` (tens of flops in libm) is reported apart. ``kernel_per_interior_cell``: the
+large-grid limit (3 faces and 1 padded cell per cell).
 
 Bytes per cell: ``compulsory`` 64 (state read, rate written once, float64) and
-``structural``, the traffic the kernel's arrays imply (:func:`structural_bytes`: state
-copied into the padded array, cell pressures written and read, every face pass reading
-the padded state and pressures once, flux arrays (4 rows) written and read, state read
-and rate written by the cell pass; no write-allocate, as in STREAM).
+``structural``, the traffic the kernel's arrays imply
+(:func:`~benchmarks._roofline_counts.structural_bytes`: state copied into the padded
+array, cell pressures written and read, every face pass reading the padded state and
+pressures once, flux arrays (4 rows) written and read, state read and rate written by the
+cell pass; no write-allocate, as in STREAM).
 
 Ceilings, each the median of ``REPEATS``: memory bandwidth from
 :func:`benchmarks.throughput.bandwidth` (STREAM copy and triad, the larger), and the
-double-precision flop rate of :func:`_peak_kernel`: 512 independent lanes in L1, eight
-dependent ``a = a x + y`` per load, numba ``fastmath`` off (``vmulpd`` + ``vaddpd``) and
-on (contracted to ``vfmadd``); 1 and 2 threads.
+double-precision flop rate of :func:`_peak_plain` / :func:`_peak_fma`: 512 independent
+lanes in L1, eight dependent ``a = a x + y`` per load, numba ``fastmath`` off
+(``vmulpd`` + ``vaddpd``) and on (contracted to ``vfmadd``); 1 and 2 threads.
+``fraction_of_scalar_roof``: against a quarter of the fastmath-off rate, the roof of a
+loop that uses one of the four AVX2 lanes and no FMA (derived, not measured).
 
 Achieved: the scene-specialised rate (``PowderFlowPDE.compiled_rate``, what a run calls)
 of glycerin-box and paper-box (powder with and without ``mu_cap``) on ``GRIDS``, timed
@@ -48,8 +41,6 @@ noisy, ratios within one run are what counts. Writes ``roofline.json`` and ``roo
 
 from __future__ import annotations
 
-import collections
-import contextlib
 import os
 import re
 import statistics
@@ -63,8 +54,10 @@ from benchmarks._common import finish
 from benchmarks.stepper_comparison import machine_info
 from benchmarks.throughput import (BOX_TINY, STREAM_BYTES, STREAM_BYTES_TINY, bandwidth,
                                    make_case, side_by_side, smooth_state)
-from pde_powder.physics import fv_kernel, materials, rheology, wall_rules, waveforms
-from pde_powder.physics import rate_variants
+from benchmarks._roofline_counts import (FLOP_KINDS, KERNEL_OPS, TWIN_EXTRAS_PER_FACE,
+                                         _sum_ops, count_ops, grid_counts, kernel_ops,
+                                         structural_bytes)
+from pde_powder.physics import fv_kernel, rate_variants
 
 GRIDS, GRIDS_TINY = ([14, 112, 26], [28, 224, 52]), ([6, 18, 8],)
 #: grid of the per-cell flop count (boundary faces and ghosts under 2 % of the total)
@@ -78,180 +71,6 @@ PEAK_LANES = 512
 CASES = {"glycerin": ("glycerin", None),
          "powder, mu_cap 100": ("powder", 'material={kind="powder",mu_cap=100.0}'),
          "powder, no cap": ("powder", 'material={kind="powder"}')}
-FLOP_KINDS = ("addmul", "div", "sqrt", "cmp")
-
-# ------------------------------------------------------------------ counted numpy twin
-_COUNTS: collections.Counter = collections.Counter()
-_CATEGORY = {**dict.fromkeys(("add", "subtract", "multiply", "negative", "positive",
-                              "square"), "addmul"),
-             **dict.fromkeys(("divide", "true_divide", "reciprocal"), "div"),
-             "sqrt": "sqrt",
-             **dict.fromkeys(("maximum", "minimum", "fmax", "fmin", "greater", "less",
-                              "greater_equal", "less_equal", "equal", "not_equal",
-                              "absolute"), "cmp"),
-             **dict.fromkeys(("power", "float_power", "exp", "log", "sin", "cos"), "pow")}
-
-
-def _is_float(x) -> bool:
-    return np.asarray(x).dtype.kind in "fc"
-
-
-class Counted(np.ndarray):
-    """ndarray that adds the elements of every float ufunc call to ``_COUNTS``."""
-
-    def __array_ufunc__(self, ufunc, method, *inputs, **kwargs):
-        raw = [x.view(np.ndarray) if isinstance(x, Counted) else x for x in inputs]
-        if "out" in kwargs:
-            kwargs["out"] = tuple(o.view(np.ndarray) if isinstance(o, Counted) else o
-                                  for o in kwargs["out"])
-        result = getattr(ufunc, method)(*raw, **kwargs)
-        if any(_is_float(x) for x in raw):
-            if method == "__call__":
-                n = np.broadcast(*[np.asarray(x) for x in raw]).size
-            elif method == "reduce":
-                n = np.asarray(raw[0]).size - np.asarray(result).size
-            else:
-                n = np.asarray(raw[0]).size
-            _COUNTS[_CATEGORY.get(ufunc.__name__, "other:" + ufunc.__name__)] += n
-        if isinstance(result, tuple):
-            return tuple(_wrap(r) for r in result)
-        return _wrap(result)
-
-    def __array_function__(self, func, types, args, kwargs):
-        if func is np.where and len(args) == 3:
-            _COUNTS["select"] += np.broadcast(*[np.asarray(a) for a in args]).size
-        result = super().__array_function__(func, types, args, kwargs)
-        if isinstance(result, (tuple, list)):
-            return type(result)(_wrap(r) for r in result)
-        return _wrap(result)  # np.where and other C functions return plain arrays
-
-
-def _wrap(x):
-    return x.view(Counted) if isinstance(x, np.ndarray) and not isinstance(x, Counted) else x
-
-
-class _CountingNumpy:
-    """numpy with the array-creating functions returning :class:`Counted` arrays."""
-
-    def __getattr__(self, name):
-        attr = getattr(np, name)
-        if name in ("pad", "empty", "zeros", "ones", "full", "empty_like", "zeros_like",
-                    "ones_like", "full_like", "stack", "clip"):
-            return lambda *a, **k: _wrap(attr(*a, **k))
-        if name == "asarray":
-            return lambda a, *r, **k: _wrap(np.asanyarray(a, *r, **k))
-        if name == "broadcast_arrays":
-            return lambda *a, **k: [_wrap(x) for x in attr(*a, **k)]
-        return attr
-
-
-@contextlib.contextmanager
-def counting():
-    """Within: the twin's modules use :class:`_CountingNumpy`; yields the counter."""
-    mods = (fv_kernel, materials, rheology, wall_rules, waveforms)
-    saved = [m.np for m in mods]
-    _COUNTS.clear()
-    try:
-        for m in mods:
-            m.np = _CountingNumpy()
-        yield _COUNTS
-    finally:
-        for m, s in zip(mods, saved):
-            m.np = s
-
-
-def count_ops(fn, *arrays, **kwargs) -> dict:
-    """Counts (by category, plus ``flops``) of ``fn(*arrays, **kwargs)`` with the array
-    arguments wrapped as :class:`Counted` (scalars and codes pass unchanged)."""
-    with counting() as c:
-        fn(*[_wrap(a) for a in arrays], **kwargs)
-        out = dict(c)
-    out["flops"] = sum(out.get(k, 0) for k in FLOP_KINDS)
-    return out
-
-
-# ------------------------------------------------------------------ kernel, by hand
-#: per face of ``_faces_along`` / per padded cell / per cell: operation counts of the
-#: compiled source (``addmul``, ``div``, ``sqrt``, ``cmp``, ``pow``), loop invariants out
-KERNEL_OPS = {
-    "face": {
-        "normal_derivative x3: (vR - vL) * inv_d": {"addmul": 6},
-        "tangential_derivative x6: 0.25 inv_d (4 values)": {"addmul": 24},
-        "divv, p_f": {"addmul": 4},
-        "eps_f, u_n, m = eps_f u_n": {"addmul": 5},
-        "lam = kap - 2/3 mu": {"addmul": 2},
-        "shear_flux x3, + p_f - lam divv": {"addmul": 12},
-        "advection x3: rho_s m 0.5 (vL + vR) + t": {"addmul": 15},
-    },
-    "face_powder": {
-        "sym off-diagonals x3": {"addmul": 6},
-        "j2_invariant": {"addmul": 14, "div": 1},
-        "q = sqrt(4 s2 J2 + divv^2 + g^2), floor": {"addmul": 4, "sqrt": 1, "cmp": 1},
-        "mu = P s2 / q, kap = P / q": {"addmul": 1, "div": 2},
-    },
-    "face_cap_test": {"mu > mu_cap (mu_cap > 0)": {"cmp": 1}},
-    "face_capped": {"kap (mu_cap / mu)": {"addmul": 1, "div": 1}},
-    "padded_cell": {"newtonian pressure rho c^2 (eps/eps0 - 1)": {"addmul": 2, "div": 1}},
-    "padded_cell_powder": {
-        "powder pressure Fr x^eta / max(y, delta)^p": {"addmul": 3, "div": 1, "cmp": 2,
-                                                        "pow": 2}},
-    "cell": {"flux differences x4 rows": {"addmul": 36},
-             "dv/dt = (r / rho_s - v r0) / eps + g x3": {"addmul": 12, "div": 3}},
-}
-#: what the twin computes per face on top of the kernel (flops): all nine entries of
-#: sym(grad v) (18, the kernel 6 for powder, 0 for Newtonian), ``+ 0.0`` on the two
-#: off-diagonal stress rows (2), J2 from the mean of the diagonal (3), and the capped
-#: branch on every face (2)
-TWIN_EXTRAS_PER_FACE = {"newtonian": 20, "powder": 17, "powder_capped": 19}
-
-
-def grid_counts(cells) -> dict:
-    """Cells, faces (all three axes) and padded cells of a grid (nx, ny, nz)."""
-    n0, n1, n2 = (int(c) for c in cells)
-    return {"cells": n0 * n1 * n2,
-            "faces": (n0 + 1) * n1 * n2 + n0 * (n1 + 1) * n2 + n0 * n1 * (n2 + 1),
-            "padded": (n0 + 2) * (n1 + 2) * (n2 + 2)}
-
-
-def _sum_ops(*groups) -> collections.Counter:
-    c = collections.Counter()
-    for g in groups:
-        for ops in g.values():
-            c.update(ops)
-    return c
-
-
-def kernel_ops(cells, powder: bool, cap: bool = False, capped_faces: int = 0) -> dict:
-    """Operation counts of one kernel call by hand (:data:`KERNEL_OPS`); ``cap``: a
-    mu_cap is set, ``capped_faces`` faces take its branch."""
-    g = grid_counts(cells)
-    k = KERNEL_OPS
-    groups = [k["face"]] + ([k["face_powder"]] if powder else []) + \
-        ([k["face_cap_test"]] if powder and cap else [])
-    face = _sum_ops(*groups)
-    pad = _sum_ops(k["padded_cell_powder"] if powder else k["padded_cell"])
-    out = collections.Counter()
-    for ops, n in ((face, g["faces"]), (pad, g["padded"]), (_sum_ops(k["cell"]), g["cells"]),
-                   (_sum_ops(k["face_capped"]), capped_faces)):
-        for key, v in ops.items():
-            out[key] += v * n
-    out = dict(out)
-    out["flops"] = sum(out.get(kind, 0) for kind in FLOP_KINDS)
-    return out
-
-
-def structural_bytes(cells) -> dict:
-    """Bytes one call moves through the kernel's arrays (float64), by array."""
-    g = grid_counts(cells)
-    n, p, f = g["cells"], g["padded"], g["faces"]
-    parts = {"state read into the padded copy": 32 * n, "padded state written": 32 * p,
-             "cell pressure: eps read, P written": 16 * p,
-             "face passes: padded state and P read, 3 axes": 3 * 40 * p,
-             "fluxes written (4 rows)": 32 * f, "fluxes read (4 rows)": 32 * f,
-             "cell pass: state read, rate written": 64 * n}
-    return {"parts": parts, "total": sum(parts.values()), "per_cell": sum(parts.values()) / n}
-
-
 def flop_counts(case: str, cells, box=None) -> dict:
     """Twin and hand counts of ``case`` on ``cells``, per cell, with the cross-check."""
     material, override = CASES[case]
@@ -270,7 +89,16 @@ def flop_counts(case: str, cells, box=None) -> dict:
     g = grid_counts(cells)
     key = "newtonian" if not powder else ("powder_capped" if cap else "powder")
     expected = hand["flops"] - 2 * capped + TWIN_EXTRAS_PER_FACE[key] * g["faces"]
+    # per interior cell in the limit of a large grid: 3 faces and 1 padded cell per cell
+    limit = {k: 3 * v for k, v in _sum_ops(*[KERNEL_OPS[n] for n in
+                                             ("face",) + (("face_powder",) if powder else ())
+                                             + (("face_cap_test",) if cap else ())]).items()}
+    for name in ("padded_cell_powder" if powder else "padded_cell", "cell"):
+        for k, v in _sum_ops(KERNEL_OPS[name]).items():
+            limit[k] = limit.get(k, 0) + v
+    limit["flops"] = sum(limit.get(k, 0) for k in FLOP_KINDS)
     return {"cells": list(cells), **g, "capped_faces": capped, "twin": twin, "kernel": hand,
+            "kernel_per_interior_cell": limit,
             "twin_flops_per_cell": twin["flops"] / g["cells"],
             "kernel_flops_per_cell": hand["flops"] / g["cells"],
             "kernel_pow_per_cell": hand.get("pow", 0) / g["cells"],
@@ -280,27 +108,45 @@ def flop_counts(case: str, cells, box=None) -> dict:
 
 
 # ------------------------------------------------------------------ ceilings
-def _peak_source(fastmath: bool):
-    @numba.njit(fastmath=fastmath, parallel=True, cache=True)
-    def peak(reps, x, y, acc):
-        for t in numba.prange(acc.shape[0]):
-            row = acc[t]
-            for _ in range(reps):
-                for k in range(row.size):
-                    a = row[k]
-                    a = a * x + y
-                    a = a * x + y
-                    a = a * x + y
-                    a = a * x + y
-                    a = a * x + y
-                    a = a * x + y
-                    a = a * x + y
-                    a = a * x + y
-                    row[k] = a
-    return peak
+@numba.njit(fastmath=False, parallel=True, cache=True)
+def _peak_plain(reps, x, y, acc):
+    """Independent lanes (rows of ``acc``: one per thread), 8 ``a x + y`` per load."""
+    for t in numba.prange(acc.shape[0]):
+        row = acc[t]
+        for _ in range(reps):
+            for k in range(row.size):
+                a = row[k]
+                a = a * x + y
+                a = a * x + y
+                a = a * x + y
+                a = a * x + y
+                a = a * x + y
+                a = a * x + y
+                a = a * x + y
+                a = a * x + y
+                row[k] = a
 
 
-_peak_kernel = {False: _peak_source(False), True: _peak_source(True)}
+@numba.njit(fastmath=True, parallel=True, cache=True)
+def _peak_fma(reps, x, y, acc):
+    """:func:`_peak_plain` with fastmath: mul and add contract to FMA."""
+    for t in numba.prange(acc.shape[0]):
+        row = acc[t]
+        for _ in range(reps):
+            for k in range(row.size):
+                a = row[k]
+                a = a * x + y
+                a = a * x + y
+                a = a * x + y
+                a = a * x + y
+                a = a * x + y
+                a = a * x + y
+                a = a * x + y
+                a = a * x + y
+                row[k] = a
+
+
+_peak_kernel = {False: _peak_plain, True: _peak_fma}
 
 
 def peak_flops(threads: int, reps: int, repeats: int) -> dict:
@@ -353,10 +199,13 @@ def time_case(case: str, cells, repeats: int, batch_s: float, box=None) -> dict:
             "module": rate_variants.variant_module(terms)}
 
 
-def place(point: dict, flops: float, bytes_: dict, peak: float, bw: float) -> dict:
+def place(point: dict, flops: float, bytes_: dict, peak: float, bw: float,
+          scalar_roof: float = 0.0) -> dict:
     """Roofline numbers of one timed call: ``flops`` per call, bytes by count."""
     s = point["s"]
-    out = {"gflops_per_s": flops / s / 1e9, "fraction_of_peak": flops / s / peak}
+    out = {"gflops_per_s": flops / s / 1e9, "fraction_of_peak": flops / s / peak,
+           # one of the four AVX2 lanes, mul and add apart: the roof of a scalar loop
+           "fraction_of_scalar_roof": flops / s / (scalar_roof or np.nan)}
     for name, nbytes in bytes_.items():
         ai = flops / nbytes
         bound = min(peak, ai * bw)
@@ -378,7 +227,7 @@ def print_table(r: dict) -> None:
     for p in r["points"]:
         c, s = p["compulsory"], p["structural"]
         print(f"{p['case']:<20}{p['threads']:>4}{p['n_cells']:>8}{1e3 * p['s']:8.2f}"
-              f"{p['flops_per_cell']:8.0f}{64:>5}|{p['structural_bytes_per_cell']:<4.0f}"
+              f"{p['flops_per_cell']:8.0f}{64:>6}|{p['structural_bytes_per_cell']:<4.0f}"
               f"{c['ai_flop_per_byte']:5.1f}|{s['ai_flop_per_byte']:<5.2f}"
               f"{p['gflops_per_s']:7.2f}{s['gb_per_s']:8.2f}{100 * p['fraction_of_peak']:6.1f}%"
               f"{100 * s['fraction_of_bandwidth']:6.1f}%  {s['binding_ceiling']}")
@@ -404,8 +253,8 @@ def plot(r: dict, path: Path) -> None:
         ax.loglog(ai, np.minimum(peak, ai * bw) / 1e9, "k-" if th == "1" else "k--",
                   label=f"roofline, {th} thr ({peak / 1e9:.0f} GFLOP/s, {bw / 1e9:.1f} GB/s)")
         off = c["peak"]["fastmath_off"]["flops_per_s"]
-        ax.axhline(off / 1e9, color="0.6", ls=":" if th == "1" else "-.", lw=0.8,
-                   label=f"mul + add, no FMA, {th} thr")
+        ax.axhline(off / 4e9, color="0.5", ls=":" if th == "1" else "-.", lw=0.9,
+                   label=f"scalar roof (no FMA, 1 of 4 lanes), {th} thr")
     colors = {case: f"C{i}" for i, case in enumerate(CASES)}
     markers = {(0, "compulsory"): "o", (0, "structural"): "s", (1, "compulsory"): "^",
                (1, "structural"): "D"}
@@ -479,7 +328,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
                         "structural_bytes_per_cell": nbytes["structural"] / n,
                         "mcells_per_s": n / tm["s"] / 1e6,
                         **place(tm, fc["kernel"]["flops"], nbytes, pk["peak_flops_per_s"],
-                                bw["bound_Bps"])})
+                                bw["bound_Bps"], pk["fastmath_off"]["flops_per_s"] / 4)})
     finally:
         numba.set_num_threads(before)
     results["threading_layer"] = numba.threading_layer()
