@@ -148,7 +148,8 @@ KERNEL_OPS = {
         "powder pressure Fr x^eta / max(y, delta)^p": {"addmul": 3, "div": 1, "cmp": 2,
                                                         "pow": 2}},
     "cell": {"flux differences x4 rows": {"addmul": 36},
-             "dv/dt = (r / rho_s - v r0) / eps + g x3": {"addmul": 12, "div": 3}},
+             "dv/dt = (r / rho_s - v r0) / eps x3": {"addmul": 9, "div": 3}},
+    "cell_gravity": {"+ g x3 (a variant without gravity drops it)": {"addmul": 3}},
 }
 #: what the twin computes per face on top of the kernel (flops): all nine entries of
 #: sym(grad v) (18, the kernel 6 for powder, 0 for Newtonian), ``+ 0.0`` on the two
@@ -173,9 +174,11 @@ def _sum_ops(*groups) -> collections.Counter:
     return c
 
 
-def kernel_ops(cells, powder: bool, cap: bool = False, capped_faces: int = 0) -> dict:
+def kernel_ops(cells, powder: bool, cap: bool = False, capped_faces: int = 0,
+               gravity: bool = True) -> dict:
     """Operation counts of one kernel call by hand (:data:`KERNEL_OPS`); ``cap``: a
-    mu_cap is set, ``capped_faces`` faces take its branch."""
+    mu_cap is set, ``capped_faces`` faces take its branch; ``gravity``: the variant adds
+    g (the twin always does)."""
     g = grid_counts(cells)
     k = KERNEL_OPS
     groups = [k["face"]] + ([k["face_powder"]] if powder else []) + \
@@ -183,7 +186,7 @@ def kernel_ops(cells, powder: bool, cap: bool = False, capped_faces: int = 0) ->
     face = _sum_ops(*groups)
     pad = _sum_ops(k["padded_cell_powder"] if powder else k["padded_cell"])
     out = collections.Counter()
-    for ops, n in ((face, g["faces"]), (pad, g["padded"]), (_sum_ops(k["cell"]), g["cells"]),
+    for ops, n in ((face, g["faces"]), (pad, g["padded"]), (_sum_ops(k["cell"], *([k["cell_gravity"]] if gravity else [])), g["cells"]),
                    (_sum_ops(k["face_capped"]), capped_faces)):
         for key, v in ops.items():
             out[key] += v * n

@@ -30,10 +30,13 @@ loop that uses one of the four AVX2 lanes and no FMA (derived, not measured).
 
 Achieved: the scene-specialised rate (``PowderFlowPDE.compiled_rate``, what a run calls)
 of glycerin-box and paper-box (powder with and without ``mu_cap``) on ``GRIDS``, timed
-as :func:`benchmarks.throughput.side_by_side` does (``compile_s`` apart). Per point:
-arithmetic intensity for both byte counts, GFLOP/s, GB/s, their fractions of the
-ceilings and the roofline bound ``min(peak, AI * bandwidth)``. ``vectorisation`` counts
-packed (``ymm``) against scalar (``sd``) arithmetic in the assembly of the face loop.
+as :func:`benchmarks.throughput.side_by_side` does (``compile_s`` apart), in batches
+alternating with the four ceiling loops (``alongside``: the ceilings of the same minutes,
+which the fractions use; ``ceilings`` holds those measured once per thread count at the
+start). Per point: arithmetic intensity for both byte counts, GFLOP/s, GB/s, their
+fractions of the ceilings and the roofline bound ``min(peak, AI * bandwidth)``. ``vectorisation`` counts
+packed (``ymm``) against scalar (``sd``) arithmetic in the assembly of the face loop
+(``_faces_along`` of the variant, recompiled uncached for the purpose: ``compile_s``).
 
 The machine is shared with other jobs (``load_avg_start``/``_end``): absolute numbers are
 noisy, ratios within one run are what counts. Writes ``roofline.json`` and ``roofline.png``.
@@ -52,8 +55,9 @@ import numpy as np
 
 from benchmarks._common import finish
 from benchmarks.stepper_comparison import machine_info
-from benchmarks.throughput import (BOX_TINY, STREAM_BYTES, STREAM_BYTES_TINY, bandwidth,
-                                   make_case, side_by_side, smooth_state)
+from benchmarks.throughput import (BOX_TINY, STREAM_BYTES, STREAM_BYTES_TINY, _stream_copy,
+                                   _stream_triad, bandwidth, make_case, side_by_side,
+                                   smooth_state)
 from benchmarks._roofline_counts import (FLOP_KINDS, KERNEL_OPS, TWIN_EXTRAS_PER_FACE,
                                          _sum_ops, count_ops, grid_counts, kernel_ops,
                                          structural_bytes)
@@ -85,15 +89,18 @@ def flop_counts(case: str, cells, box=None) -> dict:
         dx, _, mat, bc_kind, bc_par = args
         capped = int(sum(np.count_nonzero(mu > mat[fv_kernel.MAT_MU_CAP]) for mu, _ in
                          fv_kernel.face_viscosities_np(data, 0.1, dx, mat, bc_kind, bc_par)))
-    hand = kernel_ops(cells, powder, cap, capped)
+    gravity = bool(np.any(model.gravity != 0.0))
+    hand = kernel_ops(cells, powder, cap, capped, gravity)
     g = grid_counts(cells)
     key = "newtonian" if not powder else ("powder_capped" if cap else "powder")
-    expected = hand["flops"] - 2 * capped + TWIN_EXTRAS_PER_FACE[key] * g["faces"]
+    expected = (hand["flops"] - 2 * capped + TWIN_EXTRAS_PER_FACE[key] * g["faces"]
+                + (0 if gravity else 3 * g["cells"]))
     # per interior cell in the limit of a large grid: 3 faces and 1 padded cell per cell
     limit = {k: 3 * v for k, v in _sum_ops(*[KERNEL_OPS[n] for n in
                                              ("face",) + (("face_powder",) if powder else ())
                                              + (("face_cap_test",) if cap else ())]).items()}
-    for name in ("padded_cell_powder" if powder else "padded_cell", "cell"):
+    for name in ("padded_cell_powder" if powder else "padded_cell", "cell") + \
+            (("cell_gravity",) if gravity else ()):
         for k, v in _sum_ops(KERNEL_OPS[name]).items():
             limit[k] = limit.get(k, 0) + v
     limit["flops"] = sum(limit.get(k, 0) for k in FLOP_KINDS)
@@ -171,32 +178,67 @@ def peak_flops(threads: int, reps: int, repeats: int) -> dict:
     return out
 
 
-def asm_census(fn) -> dict:
-    """Packed-ymm against scalar arithmetic instructions in the assembly of ``fn``."""
+def asm_census(module, cells, mat, bc_kind, dx) -> dict:
+    """Packed-ymm against scalar arithmetic instructions in the assembly of the face loop
+    ``module._faces_along`` of a variant, from an uncached copy compiled here for the
+    arguments ``face_fluxes`` passes on a grid ``cells`` (numba gives no assembly for code
+    loaded from its cache, and a cached rate leaves the loop's own dispatcher empty)."""
+    t0 = time.perf_counter()
+    n0, n1, n2 = (int(c) for c in cells)
+    fn = module._faces_along
     try:
-        asm = "\n".join(fn.inspect_asm().values())
-    except Exception as exc:  # noqa: BLE001 (a cached overload may have no assembly)
+        options = {k: v for k, v in fn.targetoptions.items() if k not in ("cache", "nopython")}
+        fresh = numba.njit(**options)(fn.py_func)
+        flat = np.zeros((4, (n0 + 2) * (n1 + 2) * (n2 + 2)))
+        fresh(0, flat, np.zeros(flat.shape[1]), (n0, n1, n2), 1.0 / dx, mat, bc_kind,
+              np.empty((4, n0 + 1, n1, n2)), np.empty((3, 0, 0, 0)))
+        asm = "\n".join(fresh.inspect_asm(sig) for sig in fresh.signatures)
+    except Exception as exc:  # noqa: BLE001 (the census is a diagnostic)
         return {"available": False, "reason": repr(exc)}
     pats = {"packed_ymm_arith": r"\tv(add|sub|mul|div|sqrt|fmadd\w*|max|min)pd\s[^\n]*%ymm",
             "scalar_arith": r"\tv(add|sub|mul|div|sqrt|fmadd\w*|max|min)sd\s",
             "vfmadd": r"\tvfmadd", "vdivsd": r"\tvdivsd", "vdivpd": r"\tvdivpd",
             "vsqrtsd": r"\tvsqrtsd", "vsqrtpd": r"\tvsqrtpd", "calls": r"\tcall"}
     return {"available": True, "lines": asm.count("\n"),
+            "compile_s": time.perf_counter() - t0,
             **{k: len(re.findall(p, asm)) for k, p in pats.items()}}
 
 
 # ------------------------------------------------------------------ achieved
-def time_case(case: str, cells, repeats: int, batch_s: float, box=None) -> dict:
-    """s/call of the scene-specialised rate of ``case`` on ``cells`` (current threads)."""
+def ceiling_calls(threads: int, stream_bytes: int, reps: int) -> tuple[dict, dict]:
+    """({name: call}, {name: work per call}) of the ceiling loops (flops for the peak
+    kernels, bytes for STREAM copy and triad), to time alongside a rate."""
+    n = stream_bytes // 8
+    a, b, c = np.zeros(n), np.ones(n), np.full(n, 2.0)
+    acc = {fm: np.ones((threads, PEAK_LANES)) for fm in (False, True)}
+    calls = {"peak_fma": lambda: _peak_fma(reps, 0.999, 1e-3, acc[True]),
+             "peak_plain": lambda: _peak_plain(reps, 0.999, 1e-3, acc[False]),
+             "copy": lambda: _stream_copy(a, b), "triad": lambda: _stream_triad(a, b, c, 3.0)}
+    work = {"peak_fma": 16 * PEAK_LANES * reps * threads,
+            "peak_plain": 16 * PEAK_LANES * reps * threads, "copy": 16 * n, "triad": 24 * n}
+    return calls, work
+
+
+def time_case(case: str, cells, repeats: int, batch_s: float, ceilings, box=None) -> dict:
+    """s/call of the scene-specialised rate of ``case`` on ``cells`` (current threads),
+    in alternating batches with the ceiling loops ``ceilings`` (:func:`ceiling_calls`),
+    so that both see the same machine load; returns the ceilings of these batches too."""
     material, override = CASES[case]
     model, grid = make_case(material, cells, override, box)
     data, args = smooth_state(material, grid), model.kernel_args(grid)
     rate = model.compiled_rate(grid)
-    res = side_by_side({"rate": lambda: rate(data, 0.1, *args)}, repeats, batch_s)["rate"]
+    calls, work = ceilings
+    res = side_by_side({"rate": lambda: rate(data, 0.1, *args), **calls}, repeats, batch_s)
     terms = model.rate_terms(grid)[0]
-    return {"variant": terms.key, "s": res["s"], "compile_s": res["compile_s"],
-            "first_s": res["first_s"], "samples": res["samples"],
-            "module": rate_variants.variant_module(terms)}
+    rates = {k: work[k] / res[k]["s"] for k in calls}
+    r = res["rate"]
+    return {"variant": terms.key, "s": r["s"], "compile_s": r["compile_s"],
+            "first_s": r["first_s"], "samples": r["samples"],
+            "alongside": {"peak_flops_per_s": max(rates["peak_fma"], rates["peak_plain"]),
+                          "plain_flops_per_s": rates["peak_plain"],
+                          "bound_Bps": max(rates["copy"], rates["triad"]), **rates},
+            "module": rate_variants.variant_module(terms),
+            "codes": (model.mat, args[3], args[0])}
 
 
 def place(point: dict, flops: float, bytes_: dict, peak: float, bw: float,
@@ -310,14 +352,18 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
             bw = bandwidth(STREAM_BYTES_TINY if tiny else STREAM_BYTES, repeats)
             pk = peak_flops(th, PEAK_REPS_TINY if tiny else PEAK_REPS, repeats)
             results["ceilings"][str(th)] = {"bandwidth": bw, "peak": pk}
+            ceilings = ceiling_calls(th, STREAM_BYTES_TINY if tiny else STREAM_BYTES,
+                                     PEAK_REPS_TINY if tiny else PEAK_REPS)
             for case in CASES:
                 for g in grids:
-                    tm = time_case(case, g, repeats, batch_s, box)
+                    tm = time_case(case, g, repeats, batch_s, ceilings, box)
+                    al = tm["alongside"]
                     module = tm.pop("module")
+                    codes = tm.pop("codes")
                     if tm["variant"] not in results["vectorisation"]:
+                        # the face loop: nearly all of the rate's time (throughput.json)
                         results["vectorisation"][tm["variant"]] = {
-                            "_faces_along": asm_census(module._faces_along),
-                            "evolution_rate": asm_census(module.evolution_rate)}
+                            "_faces_along": asm_census(module, g, *codes)}
                     fc = grid_flops[(case, tuple(g))]
                     n = fc["cells"]
                     nbytes = {"compulsory": 64 * n, "structural": structural_bytes(g)["total"]}
@@ -327,8 +373,8 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
                         "twin_flops_per_cell": fc["twin_flops_per_cell"],
                         "structural_bytes_per_cell": nbytes["structural"] / n,
                         "mcells_per_s": n / tm["s"] / 1e6,
-                        **place(tm, fc["kernel"]["flops"], nbytes, pk["peak_flops_per_s"],
-                                bw["bound_Bps"], pk["fastmath_off"]["flops_per_s"] / 4)})
+                        **place(tm, fc["kernel"]["flops"], nbytes, al["peak_flops_per_s"],
+                                al["bound_Bps"], al["plain_flops_per_s"] / 4)})
     finally:
         numba.set_num_threads(before)
     results["threading_layer"] = numba.threading_layer()

@@ -54,8 +54,10 @@ def test_roofline_tiny(tmp_path):
     assert data["tiny"] is True and len(data["load_avg_end"]) == 3
     assert {p["case"] for p in data["points"]} == set(R.CASES)
     for p in data["points"]:
-        ceil = data["ceilings"][str(p["threads"])]
-        peak, bw = ceil["peak"]["peak_flops_per_s"], ceil["bandwidth"]["bound_Bps"]
+        al = p["alongside"]
+        peak, bw = al["peak_flops_per_s"], al["bound_Bps"]
+        assert peak == max(al["peak_fma"], al["peak_plain"]) > 0
+        assert bw == max(al["copy"], al["triad"]) > 0
         flops = p["flops_per_cell"] * p["n_cells"]
         assert p["gflops_per_s"] == pytest.approx(flops / p["s"] / 1e9)
         assert p["fraction_of_peak"] == pytest.approx(flops / p["s"] / peak)
@@ -68,3 +70,6 @@ def test_roofline_tiny(tmp_path):
             assert q["fraction_of_bandwidth"] == pytest.approx(nbytes / p["s"] / bw)
         # more bytes, lower intensity: the structural count is the larger one
         assert p["structural"]["ai_flop_per_byte"] < p["compulsory"]["ai_flop_per_byte"]
+    # the face loop's assembly was read (a census of an empty listing would count zeros)
+    for census in data["vectorisation"].values():
+        assert census["_faces_along"]["available"] and census["_faces_along"]["lines"] > 100
