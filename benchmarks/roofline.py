@@ -75,11 +75,12 @@ PEAK_LANES = 512
 CASES = {"glycerin": ("glycerin", None),
          "powder, mu_cap 100": ("powder", 'material={kind="powder",mu_cap=100.0}'),
          "powder, no cap": ("powder", 'material={kind="powder"}')}
+
+
 def flop_counts(case: str, cells, box=None) -> dict:
     """Twin and hand counts of ``case`` on ``cells``, per cell, with the cross-check."""
     material, override = CASES[case]
-    model, grid = make_case(material, cells, override, box) if override else \
-        make_case(material, cells, box=box)
+    model, grid = make_case(material, cells, override, box)
     data, args = smooth_state(material, grid), model.kernel_args(grid)
     twin = count_ops(fv_kernel.evolution_rate_np, data, 0.1, *args)
     powder = material == "powder"
