@@ -58,6 +58,7 @@ def explain(sim) -> str:
         lines.append("rate: full fused kernel (model.specialise = false)")
     for name, reason in why.items():
         lines.append(f"  {name:13s} {reason}")
+    lines.extend(explain_material(sim))
     lines.append("boundary operators:")
     for side in SIDES:
         wall = scene.walls[side]
@@ -92,6 +93,33 @@ def explain(sim) -> str:
         lines.append("trackers: none")
     lines.extend(explain_output(sim))
     return "\n".join(lines)
+
+
+def explain_material(sim) -> list[str]:
+    """Lines of :func:`explain` on the material law (mu-i: its constants, the low-I branch
+    and the Newton tangent it gets); none for the other kinds (the rate line names them)."""
+    m = sim.scene.material
+    if m.kind != "mu-i":
+        return []
+    from .physics import materials as M  # the packed constants, as the kernels read them
+
+    mat = sim.pde.mat
+    lines = [f"material: mu-i, mu(I) = {m.mu_s:g} + ({m.mu_2:g} - {m.mu_s:g}) / (1 + "
+             f"{m.i_0:g} / I), I = |gdot| {m.grain_diameter:g} m / sqrt(P / {m.rho_s:g} "
+             "kg/m^3); mu = P mu(I)^2 / q, kap = P / q, q = sqrt(mu(I)^2 |gdot|^2 + (div v)^2 "
+             f"+ gdot_min^2), gdot_min = {m.gdot_min:.4g} 1/s"
+             + (f", mu_cap = {m.mu_cap:g} Pa s" if m.mu_cap else "")]
+    if m.regularisation == "barker-gray":
+        lines.append(f"  regularisation barker-gray: below I_1^N = {mat[M.MAT_I_SWITCH]:.4g}, "
+                     f"mu(I) = sqrt({mat[M.MAT_ALPHA]:g} / ln({mat[M.MAT_A_REG]:.5g} / I)) "
+                     "(Barker & Gray 2017; well-posed for I < I_2^N)")
+    else:
+        lines.append("  regularisation none: plain mu(I), ill-posed at low and high I "
+                     "(Barker et al. 2015)")
+    if sim.stepper.name == "semi-implicit" and sim.scene.run.nonlinear == "newton":
+        lines.append("  Newton tangent: the frozen-viscosity (Picard) operator, N = 0 "
+                     "(the mu'(I) terms of the flow direction are not linearised)")
+    return lines
 
 
 def _stick_how(sim) -> str:

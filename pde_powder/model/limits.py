@@ -11,9 +11,10 @@ from ..physics.rheology import dpressure_deps_np
 
 
 def pressure_stiffness(material, eps: np.ndarray) -> np.ndarray:
-    """dP/deps (Pa) of the material at the volume fractions ``eps``."""
+    """dP/deps (Pa) of the material at the volume fractions ``eps`` (powder and mu-i share
+    the pressure law)."""
     m = material
-    if m.kind == "powder":
+    if m.kind in ("powder", "mu-i"):
         return dpressure_deps_np(eps, m.Fr, m.eps_min, m.eps_max, m.eta, m.p, m.delta)
     return np.full_like(eps, m.rho_s * m.sound_speed**2 / m.eps0)
 
@@ -24,7 +25,10 @@ def explicit_step_limits(pde, state, t: float = 0.0) -> dict[str, float]:
     - advective: 1 / max sum_a |v_a| / dx_a
     - acoustic: 1 / max (c sqrt(sum_a 1/dx_a^2) + sum_a |v_a|/dx_a), c = sqrt(P'(eps)/rho_s)
     - viscous: min rho / (2 (kap + 4/3 mu) sum_a 1/dx_a^2) over faces (forward-Euler
-      bound of the diffusion operator); only axes with more than one cell count.
+      bound of the diffusion operator); only axes with more than one cell count. Powder and
+      mu-i take the face viscosities of the state (for mu-i they are bounded by
+      ``mu <= mu_2 P / |gdot|`` and ``kap <= P / sqrt(mu^2 |gdot|^2 + gdot_min^2)``, so the
+      powder's bound with sin(phi) -> mu(I) holds face by face); Newtonian: its constant mu.
     """
     grid = state.grid
     dx = np.array(grid.discretization)
@@ -39,7 +43,7 @@ def explicit_step_limits(pde, state, t: float = 0.0) -> dict[str, float]:
     c = np.sqrt(np.maximum(dp, 0.0) / m.rho_s)
     ac_rate = np.max(c * math.sqrt(inv2) + sum(np.abs(v[a]) * inv_dx[a] for a in range(3)))
     # viscous: largest (kap + 4/3 mu)/rho over faces
-    if m.kind == "powder":
+    if m.kind in ("powder", "mu-i"):
         rho_min = m.rho_s * float(eps.min())
         nu_max = max(float(np.max(kap + 4.0 / 3.0 * mu))
                      for mu, kap in pde.face_viscosities(state, t)) / rho_min

@@ -161,11 +161,12 @@ class PowderFlowPDE(PDEBase):
         "continuity", "axis x|y|z" and "component vx|vy|vz" to a sentence.
         """
         dx, kind, par = self.kernel_codes(grid)
-        powder = self.mat[K.MAT_KIND] == K.KIND_POWDER
+        code = int(self.mat[K.MAT_KIND])
         why: dict[str, str] = {}
-        why["material"] = ("powder: pressure law, J2 invariant and frictional viscosities"
-                           if powder else "newtonian: constant viscosity, no frictional "
-                           "invariants")
+        why["material"] = {
+            K.KIND_POWDER: "powder: pressure law, J2 invariant and frictional viscosities",
+            K.KIND_MU_I: "mu-i: powder pressure law, J2 invariant and mu(I) viscosities",
+        }.get(code, "newtonian: constant viscosity, no frictional invariants")
         gravity = bool(np.any(self.gravity != 0.0))
         why["gravity"] = (f"on: g = {tuple(float(x) for x in self.gravity)} m/s^2" if gravity
                           else "dropped: gravity is zero")
@@ -202,7 +203,7 @@ class PowderFlowPDE(PDEBase):
             name = f"component v{'xyz'[c]}"
             why[name] = ("evolved: " + "; ".join(reasons) if reasons else
                          "not evolved: starts at zero and nothing drives it, stays zero")
-        terms = RateTerms(powder=bool(powder), gravity=gravity, advection=self.inertia,
+        terms = RateTerms(code=code, gravity=gravity, advection=self.inertia,
                           continuity=not self.incompressible, axes=tuple(axes),
                           periodic=periodic, components=tuple(components))
         return terms, why

@@ -11,7 +11,7 @@ Codes the kernels read (packed by the model layer):
 
 - ``mat``: float vector, the ``MAT_*`` indices of :mod:`.materials`; ``mat[MAT_KIND]``
   is a kind code of :data:`.materials.MATERIAL_KINDS` (``KIND_NEWTONIAN``,
-  ``KIND_POWDER``); ``mat[MAT_VISCOUS]`` is 1 for the full rate and 0 to leave out the
+  ``KIND_POWDER``, ``KIND_MU_I``); ``mat[MAT_VISCOUS]`` is 1 for the full rate and 0 to leave out the
   viscous stress (the explicit part of a semi-implicit step);
 - ``bc_kind[side]`` for the sides (x-, x+, y-, y+, z-, z+): ``BC_PERIODIC`` or a kind
   code of :data:`.wall_rules.WALL_KINDS` (``BC_WALL``: velocity = speed s(t) direction,
@@ -40,6 +40,7 @@ from .fv_reduced import (
     friction_faces,
 )
 from .materials import (
+    KIND_MU_I,
     KIND_NEWTONIAN,
     KIND_POWDER,
     MAT_C,
@@ -238,7 +239,8 @@ def evolution_rate_np(state, t, dx, gravity, mat, bc_kind, bc_par, *, advection=
     return out
 
 
-__all__ = ["BC_FREE_SURFACE", "BC_FRICTION", "BC_PERIODIC", "BC_WALL", "KIND_NEWTONIAN", "KIND_POWDER",
+__all__ = ["BC_FREE_SURFACE", "BC_FRICTION", "BC_PERIODIC", "BC_WALL", "KIND_MU_I",
+           "KIND_NEWTONIAN", "KIND_POWDER",
            "MAT_C", "MAT_DELTA", "MAT_EPS0", "MAT_EPS_MAX", "MAT_EPS_MIN", "MAT_ETA", "MAT_FR",
            "MAT_GDOT_MIN", "MAT_KIND", "MAT_MU_CAP", "MAT_MU_N", "MAT_P", "MAT_RHO_S",
            "MAT_SIN_PHI", "MAT_SIZE", "MAT_VISCOUS", "cell_pressure", "evolution_rate",

@@ -10,7 +10,10 @@ The kernels receive a material as a float vector ``mat`` (indices ``MAT_*`` belo
   laws are even in it, so the sign convention of D does not matter), the divergence (1/s)
   and the face pressure (Pa);
 - ``pressure_np`` and ``viscosities_np``: their numpy twins, written on the independent
-  numpy kernels of :mod:`.rheology`.
+  numpy kernels of :mod:`.rheology` and :mod:`.mu_i`.
+
+Kinds: ``newtonian`` (0), ``powder`` (1, the paper's rate-independent frictional law),
+``mu-i`` (2, the powder's P(eps) with the rate-dependent friction mu(I) of :mod:`.mu_i`).
 
 The compiled kernels reach a kind through one dispatch function per quantity
 (:func:`material_pressure`, :func:`material_viscosities`); the numpy twin through
@@ -37,13 +40,17 @@ from .rheology import (
     pressure_newtonian_np,
     pressure_np,
 )
+from .mu_i import mu_i_viscosities, mu_i_viscosities_np, regularisation_constants
 
 (MAT_KIND, MAT_RHO_S, MAT_MU_N, MAT_C, MAT_EPS0, MAT_FR, MAT_EPS_MIN, MAT_EPS_MAX,
- MAT_ETA, MAT_P, MAT_DELTA, MAT_SIN_PHI, MAT_GDOT_MIN, MAT_MU_CAP, MAT_VISCOUS) = range(15)
-MAT_SIZE = 15
+ MAT_ETA, MAT_P, MAT_DELTA, MAT_SIN_PHI, MAT_GDOT_MIN, MAT_MU_CAP, MAT_VISCOUS,
+ MAT_MU_S, MAT_MU_2, MAT_I_0, MAT_GRAIN_D, MAT_I_SWITCH, MAT_A_REG, MAT_ALPHA) = range(22)
+MAT_SIZE = 22
 """int: length of the packed material vector. ``MAT_VISCOUS`` is 1 for the full rate and 0
-to leave out the viscous stress (the explicit part of a semi-implicit step)."""
-KIND_NEWTONIAN, KIND_POWDER = 0, 1
+to leave out the viscous stress (the explicit part of a semi-implicit step). The mu(I)
+slots: ``MAT_MU_S``, ``MAT_MU_2``, ``MAT_I_0`` (-), ``MAT_GRAIN_D`` (m) and the low-I branch
+``MAT_I_SWITCH``, ``MAT_A_REG``, ``MAT_ALPHA`` (-; all 0 without regularisation)."""
+KIND_NEWTONIAN, KIND_POWDER, KIND_MU_I = 0, 1, 2
 
 
 # ---------------------------------------------------------------------------
@@ -81,16 +88,21 @@ def newtonian_viscosities_np(d11, d22, d33, d12, d23, d13, divv, p, mat):
 # ---------------------------------------------------------------------------
 # frictional powder
 # ---------------------------------------------------------------------------
-def _pack_powder(material, mat) -> None:
+def _pack_pressure(material, mat) -> None:
+    """The pressure law's slots and the floor and cap of the viscosities (powder, mu-i)."""
     mat[MAT_FR] = material.Fr
     mat[MAT_EPS_MIN] = material.eps_min
     mat[MAT_EPS_MAX] = material.eps_max
     mat[MAT_ETA] = material.eta
     mat[MAT_P] = material.p
     mat[MAT_DELTA] = material.delta
-    mat[MAT_SIN_PHI] = math.sin(math.radians(material.phi_deg))
     mat[MAT_GDOT_MIN] = material.gdot_min
     mat[MAT_MU_CAP] = material.mu_cap or 0.0
+
+
+def _pack_powder(material, mat) -> None:
+    _pack_pressure(material, mat)
+    mat[MAT_SIN_PHI] = math.sin(math.radians(material.phi_deg))
 
 
 @numba.njit(inline="always", cache=True)
@@ -122,6 +134,36 @@ def powder_viscosities_np(d11, d22, d33, d12, d23, d13, divv, p, mat):
 
 
 # ---------------------------------------------------------------------------
+# compressible mu(I): the powder's pressure (the same kernel), rate-dependent friction
+# ---------------------------------------------------------------------------
+def _pack_mu_i(material, mat) -> None:
+    _pack_pressure(material, mat)
+    mat[MAT_MU_S] = material.mu_s
+    mat[MAT_MU_2] = material.mu_2
+    mat[MAT_I_0] = material.i_0
+    mat[MAT_GRAIN_D] = material.grain_diameter
+    mat[MAT_I_SWITCH], mat[MAT_A_REG], mat[MAT_ALPHA] = regularisation_constants(
+        material.mu_s, material.mu_2, material.i_0, material.regularisation)
+
+
+@numba.njit(inline="always", cache=True)
+def mu_i_material_viscosities(d11, d22, d33, d12, d23, d13, divv, p, mat):
+    """(mu, kap) in Pa s of the compressible mu(I) law, :func:`.mu_i.mu_i_viscosities`."""
+    j2 = j2_invariant(d11, d22, d33, d12, d23, d13)
+    return mu_i_viscosities(p, j2, divv, mat[MAT_RHO_S], mat[MAT_GRAIN_D], mat[MAT_MU_S],
+                            mat[MAT_MU_2], mat[MAT_I_0], mat[MAT_I_SWITCH], mat[MAT_A_REG],
+                            mat[MAT_ALPHA], mat[MAT_GDOT_MIN], mat[MAT_MU_CAP])
+
+
+def mu_i_material_viscosities_np(d11, d22, d33, d12, d23, d13, divv, p, mat):
+    """Numpy twin of :func:`mu_i_material_viscosities`."""
+    j2 = j2_invariant_np(d11, d22, d33, d12, d23, d13)
+    return mu_i_viscosities_np(p, j2, divv, mat[MAT_RHO_S], mat[MAT_GRAIN_D], mat[MAT_MU_S],
+                               mat[MAT_MU_2], mat[MAT_I_0], mat[MAT_I_SWITCH], mat[MAT_A_REG],
+                               mat[MAT_ALPHA], mat[MAT_GDOT_MIN], mat[MAT_MU_CAP])
+
+
+# ---------------------------------------------------------------------------
 # registry and dispatch
 # ---------------------------------------------------------------------------
 @dataclass(frozen=True)
@@ -143,6 +185,8 @@ MATERIAL_KINDS: dict[str, MaterialKind] = {
                      newtonian_viscosities, newtonian_pressure_np, newtonian_viscosities_np),
         MaterialKind("powder", KIND_POWDER, _pack_powder, powder_pressure, powder_viscosities,
                      powder_pressure_np, powder_viscosities_np),
+        MaterialKind("mu-i", KIND_MU_I, _pack_mu_i, powder_pressure, mu_i_material_viscosities,
+                     powder_pressure_np, mu_i_material_viscosities_np),
     )
 }
 """dict: scene ``material.kind`` -> :class:`MaterialKind`"""
@@ -185,7 +229,7 @@ def valid_material(kind):
 @numba.njit(inline="always", cache=True)
 def material_pressure(kind, eps, mat):
     """Pressure (Pa) of the material kind ``kind`` at volume fraction ``eps``."""
-    if kind == KIND_POWDER:
+    if kind == KIND_POWDER or kind == KIND_MU_I:
         return powder_pressure(eps, mat)
     return newtonian_pressure(eps, mat)
 
@@ -196,6 +240,8 @@ def material_viscosities(kind, d11, d22, d33, d12, d23, d13, divv, p, mat):
     ``viscosities``)."""
     if kind == KIND_POWDER:
         return powder_viscosities(d11, d22, d33, d12, d23, d13, divv, p, mat)
+    if kind == KIND_MU_I:
+        return mu_i_material_viscosities(d11, d22, d33, d12, d23, d13, divv, p, mat)
     return newtonian_viscosities(d11, d22, d33, d12, d23, d13, divv, p, mat)
 
 

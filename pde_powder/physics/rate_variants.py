@@ -48,7 +48,7 @@ from pathlib import Path
 import numba
 
 from . import cache_lock
-from .materials import KIND_NEWTONIAN, KIND_POWDER
+from .materials import KIND_NEWTONIAN, KIND_POWDER, material_kind
 
 TEMPLATE = Path(__file__).with_name("fv_reduced.py")
 _BLOCK = re.compile(r"# >>> terms[^\n]*\n.*?# <<< terms\n", re.S)
@@ -61,13 +61,17 @@ class RateTerms:
     """The terms of a compiled rate (all True: the full rate of the given material).
 
     Attributes:
-        powder (bool): frictional powder (True) or Newtonian fluid (False)
+        powder (bool): a frictional material (True) or the Newtonian fluid (False); the
+            frictional kind is ``code``
         gravity (bool): body force g
         advection (bool): inertial momentum transport (False: Stokes flow)
         continuity (bool): volume-fraction update (False: eps frozen)
         axes (3 bools): face loop along x, y, z (False only for a one-cell periodic axis)
         periodic (3 bools): periodic axes
         components (3 bools): evolved velocity components (False: stays identically 0)
+        code (int or None): the material kind code of :mod:`.materials`; None: powder
+            (``powder`` True) or newtonian. A code given sets ``powder`` to
+            ``code != KIND_NEWTONIAN``.
     """
 
     powder: bool
@@ -77,8 +81,12 @@ class RateTerms:
     axes: tuple[bool, bool, bool] = (True, True, True)
     periodic: tuple[bool, bool, bool] = (False, False, False)
     components: tuple[bool, bool, bool] = (True, True, True)
+    code: int | None = None
 
     def __post_init__(self):
+        if self.code is not None:
+            object.__setattr__(self, "code", material_kind(self.code).code)
+            object.__setattr__(self, "powder", self.code != KIND_NEWTONIAN)
         for name in ("axes", "periodic", "components"):
             value = tuple(bool(x) for x in getattr(self, name))
             if len(value) != 3:
@@ -93,13 +101,16 @@ class RateTerms:
     def key(self) -> str:
         """Short name of the combination, e.g. ``powder-g1a1c1-axes111-per000-v111``."""
         bits = lambda t: "".join("1" if x else "0" for x in t)  # noqa: E731
-        return (f"{'powder' if self.powder else 'newtonian'}-g{int(self.gravity)}"
+        name = material_kind(self.material).name.replace("-", "_")
+        return (f"{name}-g{int(self.gravity)}"
                 f"a{int(self.advection)}c{int(self.continuity)}-axes{bits(self.axes)}"
                 f"-per{bits(self.periodic)}-v{bits(self.components)}")
 
     @property
     def material(self) -> int:
         """The material kind code of :mod:`.materials` that the variant compiles in."""
+        if self.code is not None:
+            return self.code
         return KIND_POWDER if self.powder else KIND_NEWTONIAN
 
     def is_full(self) -> bool:

@@ -74,7 +74,8 @@ def _face_viscosities(a, flat, pcell, shape, inv_dx, mat, visc, tens):
     st0, st1, sa, o0, o1, o2 = face_layout(a, shape)
     nf0, nf1, nf2 = visc.shape[1], visc.shape[2], visc.shape[3]
     kind = int(mat[MAT_KIND])
-    # the flow direction N below is the frictional law's; other kinds get N = 0
+    # the flow direction N below is the powder law's; other kinds (newtonian, mu-i) get
+    # N = 0: a Picard tangent (mu-i's N would need the mu'(I) terms)
     powder = kind == KIND_POWDER
     sin_phi = mat[MAT_SIN_PHI]
     s2 = sin_phi * sin_phi

@@ -50,7 +50,6 @@ from .classes import (
     Material,
     Model,
     Plane,
-    PowderMaterial,
     Run,
     Scene,
     Wall,
@@ -186,7 +185,7 @@ def _walls(value: Any) -> Walls:
 def _initial(value: Any, material: Material) -> Initial:
     t = _table("initial", value, INITIAL_KEYS)
     kind = _choice("initial.kind", t.get("kind", "hydrostatic"), INITIAL_KINDS)
-    if isinstance(material, PowderMaterial):
+    if material.kind != "newtonian":  # powder and mu-i: the packing range applies
         given = "eps" in t
         eps = _in_range("initial.eps", t.get("eps", material.eps_min + 0.05), 0.0, material.eps_max,
                         hi_label=f"eps_max={_fmt(material.eps_max)}",

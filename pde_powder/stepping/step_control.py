@@ -134,7 +134,7 @@ def make_adaptive_stepper(solver, state, solve, post_step_hook):
     active = np.array([n > 1 for n in state.grid.shape])
     inv_dx = np.where(active, 1.0 / dx, 0.0)
     mat = solver.pde.mat
-    eps_max = mat[K.MAT_EPS_MAX] if mat[K.MAT_KIND] == K.KIND_POWDER else math.inf
+    eps_max = mat[K.MAT_EPS_MAX] if mat[K.MAT_KIND] != K.KIND_NEWTONIAN else math.inf
     restart_dt = float(info["dt"])  # the first step (Simulation keeps it small)
     # a run resumed between wall switches goes on with the step its last piece proposed
     # (the error history is not kept: the first step's rate is not extrapolated)
