@@ -39,6 +39,12 @@ Two measurements:
    samples; ``sigma_predicted_rk4`` is ``max ln|R_RK4(lambda dt)| / dt`` over the
    spectrum, and ``base_drift`` how far the unperturbed run left its initial state.
 
+3. Materials (:data:`MATERIALS`, isochoric base only): the same spectrum for the
+   compressible mu(I) material (``kind = "mu-i"``, glass-bead defaults) without and with
+   Barker & Gray's regularisation, beside the powder. At this base (P = 2.4 kPa, shear rate
+   1/s) the inertial number is I = 3.8e-4, below the switch I_1^N = 0.019: plain mu(I) is
+   ill-posed there, the regularised branch is not, and its growth rate must not rise with n.
+
 Reading the result: physical (ill-posed) growth is grid-dependent and dt-independent;
 numerical growth depends on dt and the stepper. The spec expects sigma_max to rise
 x1.6-1.8 per doubling (isochoric), ~x2 (dilating) and to stay bounded (compacting).
@@ -80,12 +86,18 @@ T_END = 4e-4          #: s, run length (fit over the second half)
 T_END_TINY = 2e-4
 N_SAMPLES = 20
 SIGMA_ZERO = 1e-6     #: 1/s; |Re(lambda)| below this is round-off of a neutral mode
+POWDER = 'material={kind="powder"}'
+#: the materials of the isochoric comparison: name -> scene override
+MATERIALS = {"powder": POWDER, "mu-i none": 'material={kind="mu-i",regularisation="none"}',
+             "mu-i barker-gray": 'material={kind="mu-i",regularisation="barker-gray"}'}
 
 
-def make_scene(n: int, t_end: float, dt: float | None = None, stepper: str = "runge-kutta"):
-    """The periodic shear box on n x n x 1 cells (see the module docstring)."""
+def make_scene(n: int, t_end: float, dt: float | None = None, stepper: str = "runge-kutta",
+               material: str = POWDER):
+    """The periodic shear box on n x n x 1 cells (see the module docstring); ``material``
+    is the scene override of the material table."""
     ov = [f"box.size=[{BOX!r},{BOX!r},{BOX / n!r}]", f"grid.cells=[{n},{n},1]",
-          "gravity=[0,0,0]", 'material={kind="powder"}',
+          "gravity=[0,0,0]", material,
           f'initial={{kind="uniform",eps={EPS0!r}}}',
           'walls.x_lo={kind="periodic"}', 'walls.x_hi={kind="periodic"}',
           'walls.z_lo={kind="periodic"}', 'walls.z_hi={kind="periodic"}',
@@ -177,7 +189,7 @@ def measure(n: int, div_rate: float, dt_fraction: float, t_end: float) -> dict:
             "base_drift": float(np.max(np.abs(b[-1, 1:] - b[0, 1:]))) / U}
 
 
-def spectrum(n: int, div_rate: float, h: float = 1e-6) -> dict:
+def spectrum(n: int, div_rate: float, h: float = 1e-6, material: str = POWDER) -> dict:
     """Eigenvalues (1/s) of the semi-discrete operator linearised about the base state
     at t = 0 (frozen coefficients), one block per x-wavenumber k = 0 .. n/2.
 
@@ -190,7 +202,7 @@ def spectrum(n: int, div_rate: float, h: float = 1e-6) -> dict:
     from pde_powder.physics import fv_kernel as K
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        sim = Simulation(make_scene(n, T_END), progress=False)
+        sim = Simulation(make_scene(n, T_END, material=material), progress=False)
     base_state(sim, div_rate)
     u0 = sim.state0.data.copy()
     args = sim.pde.kernel_args(sim.grid)
@@ -233,6 +245,27 @@ def spectral_summary(spec: dict, n: int) -> dict:
             "sigma_max_interior": s_int, "k_max_interior": k_int, "sigma_max_k0": s_0}
 
 
+def _ratios(sig: list) -> list:
+    return [sig[i + 1] / sig[i] if sig[i] > SIGMA_ZERO else math.nan for i in range(len(sig) - 1)]
+
+
+def material_spectra(spec_ns, powder_rows: list) -> dict:
+    """Isochoric spectra per material of :data:`MATERIALS` (the powder's rows reused)."""
+    out = {}
+    for name, override in MATERIALS.items():
+        rows = powder_rows if override == POWDER else []
+        for n in ([] if rows else spec_ns):
+            ts = time.perf_counter()
+            summ = spectral_summary(spectrum(n, 0.0, material=override), n)
+            summ["wall_s"] = time.perf_counter() - ts
+            rows.append(summ)
+        out[name] = {"override": override, "spectral": rows,
+                     "ratio_per_doubling_interior": _ratios([r["sigma_max_interior"]
+                                                             for r in rows]),
+                     "ratio_per_doubling_all": _ratios([r["sigma_max"] for r in rows])}
+    return out
+
+
 def amplification_rk4(z):
     return 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24
 
@@ -273,12 +306,9 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
             res["spectral"].append(summ)
             if n == n_dt:
                 spec_dt = spec
-        sig = [r["sigma_max_interior"] for r in res["spectral"]]
-        res["ratio_per_doubling_interior"] = [sig[i + 1] / sig[i] if sig[i] > SIGMA_ZERO else math.nan
-                                              for i in range(len(sig) - 1)]
-        sig = [r["sigma_max"] for r in res["spectral"]]
-        res["ratio_per_doubling_all"] = [sig[i + 1] / sig[i] if sig[i] > SIGMA_ZERO else math.nan
-                                         for i in range(len(sig) - 1)]
+        res["ratio_per_doubling_interior"] = _ratios([r["sigma_max_interior"]
+                                                      for r in res["spectral"]])
+        res["ratio_per_doubling_all"] = _ratios([r["sigma_max"] for r in res["spectral"]])
         if spec_dt is None:
             spec_dt = spectrum(n_dt, div)
         lim = viscous_limit(n_dt, div)
@@ -292,6 +322,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
         # RK4 reaches |z| = 2.785 on the negative real axis (the stiff modes are real)
         res["rk4_limit_from_spectrum_over_viscous"] = 2.785 / abs(lam_min) / lim
         results["bases"][base] = res
+    results["materials"] = material_spectra(spec_ns, results["bases"]["isochoric"]["spectral"])
     results["total_s"] = time.perf_counter() - t0
     print_table(results)
     (out_dir / "wellposedness.json").write_text(json.dumps(_json_safe(results), indent=2),
@@ -314,6 +345,10 @@ def print_table(results: dict) -> None:
         print(f"{base:<11} ratio per doubling, interior: "
               + ", ".join(f"{x:.3g}" for x in res["ratio_per_doubling_interior"])
               + "; all: " + ", ".join(f"{x:.3g}" for x in res["ratio_per_doubling_all"]))
+    print("isochoric spectrum by material: largest Re(lambda) of interior modes (all k>=1), 1/s")
+    for name, res in results.get("materials", {}).items():
+        print(f"{name:<17} " + ", ".join(f"n={r['n']}: {r['sigma_max_interior']:.4g} "
+                                          f"({r['sigma_max']:.4g})" for r in res["spectral"]))
     print("time-stepping runs (RK4), sigma of the high-k_x perturbation, 1/s")
     print(f"{'base':<11} {'n':>3} {'dt/visc':>8} {'dt (s)':>10} {'sigma_run':>11} "
           f"{'sigma_pred':>11} {'A_end/A_0':>10} {'wall_s':>7}")
@@ -333,7 +368,7 @@ def plot(results: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
     for i, (base, res) in enumerate(results["bases"].items()):
         ns = [r["n"] for r in res["spectral"]]
         axes[0].plot(ns, [max(r["sigma_max_interior"], 1e-3) for r in res["spectral"]],
@@ -356,13 +391,26 @@ def plot(results: dict, path: Path) -> None:
     axes[0].set_ylabel("largest growth rate Re(lambda) (1/s)")
     axes[0].set_title("semi-discrete spectrum, frozen base (dt-free)")
     axes[0].legend(fontsize=6)
+    for i, (name, res) in enumerate(results.get("materials", {}).items()):
+        ns = [r["n"] for r in res["spectral"]]
+        axes[2].plot(ns, [r["sigma_max_interior"] for r in res["spectral"]], "o-",
+                     color=f"C{i + 3}", label=f"{name}: interior modes")
+        axes[2].plot(ns, [r["sigma_max"] for r in res["spectral"]], "x--", color=f"C{i + 3}",
+                     label=f"{name}: all k>=1")
+    axes[2].axhline(0.0, color="k", lw=0.6)
+    axes[2].set_xscale("log", base=2)
+    axes[2].set_yscale("symlog", linthresh=1.0)
+    axes[2].set_xlabel("cells per side n")
+    axes[2].set_ylabel("largest Re(lambda) (1/s)")
+    axes[2].set_title("isochoric base by material")
+    axes[2].legend(fontsize=6)
     axes[1].set_xlabel("t (ms)")
     axes[1].set_ylabel("A(t) / A(0)")
     axes[1].set_title(f"RK4 runs, n = {results['settings']['dt_check_n']}")
     axes[1].legend(fontsize=5)
     for ax in axes:
         ax.grid(True, which="both", alpha=0.3)
-    fig.suptitle("well-posedness: periodic shear box, uncapped powder"
+    fig.suptitle("well-posedness: periodic shear box, uncapped powder and mu(I)"
                  + (" [tiny]" if results["tiny"] else ""))
     fig.tight_layout()
     fig.savefig(path, dpi=100)

@@ -74,7 +74,7 @@ class RateTerms:
             ``code != KIND_NEWTONIAN``.
     """
 
-    powder: bool
+    powder: bool = True
     gravity: bool = True
     advection: bool = True
     continuity: bool = True

@@ -57,7 +57,7 @@ from .classes import (
     plane_cell,
 )
 from .errors import SceneError
-from .validate_material import NEWTONIAN_KEYS, POWDER_KEYS, _material
+from .validate_material import MU_I_KEYS, NEWTONIAN_KEYS, POWDER_KEYS, _material
 
 _logger = logging.getLogger("pde_powder.scene")
 
@@ -91,7 +91,7 @@ SCHEMA_TABLES: dict[str, tuple[str, ...]] = {
     "": TOP_KEYS,
     "box": BOX_KEYS,
     "grid": GRID_KEYS,
-    "material": tuple(dict.fromkeys(POWDER_KEYS + NEWTONIAN_KEYS)),
+    "material": tuple(dict.fromkeys(POWDER_KEYS + NEWTONIAN_KEYS + MU_I_KEYS)),
     "walls": WALL_SIDES,
     **{f"walls.{side}": WALL_KEYS for side in WALL_SIDES},
     "initial": INITIAL_KEYS,
