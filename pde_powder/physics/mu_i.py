@@ -138,6 +138,8 @@ def friction_coefficient(I, mu_s, mu_2, i_0, i_switch, a_reg, alpha):
         if I <= 0.0:
             return 0.0
         return math.sqrt(alpha / math.log(a_reg / I))
+    if I <= 0.0:  # the limit mu_s, also for i_0 = 0 (a vector with unset slots)
+        return mu_s
     return mu_s + (mu_2 - mu_s) * I / (I + i_0)
 
 
@@ -175,7 +177,8 @@ def mu_i_viscosities(P, J2, divv, rho_s, d, mu_s, mu_2, i_0, i_switch, a_reg, al
 def friction_coefficient_np(I, mu_s, mu_2, i_0, i_switch, a_reg, alpha):
     """Numpy twin of :func:`friction_coefficient` (elementwise, -)."""
     I = np.asarray(I, dtype=float)
-    plain = plain_friction_np(I, mu_s, mu_2, i_0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        plain = np.where(I > 0.0, plain_friction_np(I, mu_s, mu_2, i_0), mu_s)
     low = I < i_switch
     if not np.any(low):
         return plain
