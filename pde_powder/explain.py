@@ -109,12 +109,17 @@ def explain_material(sim) -> list[str]:
              "kg/m^3); mu = P mu(I)^2 / q, kap = P / q, q = sqrt(mu(I)^2 |gdot|^2 + (div v)^2 "
              f"+ gdot_min^2), gdot_min = {m.gdot_min:.4g} 1/s"
              + (f", mu_cap = {m.mu_cap:g} Pa s" if m.mu_cap else "")]
+    from .physics.mu_i import well_posed_range
+
+    i_2 = well_posed_range(m.mu_s, m.mu_2, m.i_0)[1]
     if m.regularisation == "barker-gray":
         lines.append(f"  regularisation barker-gray: below I_1^N = {mat[M.MAT_I_SWITCH]:.4g}, "
                      f"mu(I) = sqrt({mat[M.MAT_ALPHA]:g} / ln({mat[M.MAT_A_REG]:.5g} / I)) "
-                     "(Barker & Gray 2017; well-posed for I < I_2^N)")
+                     f"(Barker & Gray 2017); plain mu(I) above, ill-posed above I_2^N = "
+                     f"{i_2:.4g}")
     else:
-        lines.append("  regularisation none: plain mu(I), ill-posed at low and high I "
+        lines.append("  regularisation none: plain mu(I), ill-posed outside "
+                     f"{well_posed_range(m.mu_s, m.mu_2, m.i_0)[0]:.4g} < I < {i_2:.4g} "
                      "(Barker et al. 2015)")
     if sim.stepper.name == "semi-implicit" and sim.scene.run.nonlinear == "newton":
         lines.append("  Newton tangent: the frozen-viscosity (Picard) operator, N = 0 "

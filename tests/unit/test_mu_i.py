@@ -203,3 +203,12 @@ def test_pack_and_pressure_stiffness():
         assert M.material_pressure(M.KIND_MU_I, e, mat) == M.material_pressure(M.KIND_POWDER, e, pw)
     np.testing.assert_array_equal(pressure_stiffness(MuIMaterial(), eps),
                                   pressure_stiffness(PowderMaterial(), eps))
+
+
+def test_no_well_posed_range_is_refused_when_packing():
+    """mu_2 - mu_s so small that plain mu(I) is ill-posed for every I: Barker & Gray's
+    switch does not exist, and packing the material (before any compile) says so, naming
+    the keys; without the regularisation the same material packs."""
+    with pytest.raises(ValueError, match=r"mu_s = 0.38, mu_2 = 0.381.*mu_2 - mu_s"):
+        M.pack_material(MuIMaterial(mu_2=0.381))
+    assert M.pack_material(MuIMaterial(mu_2=0.381, regularisation="none"))[M.MAT_I_SWITCH] == 0

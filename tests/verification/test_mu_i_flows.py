@@ -167,3 +167,19 @@ def test_below_the_static_friction_the_layer_comes_to_rest(regularisation):
         assert data[-1, 1, 0, 0, -1] == pytest.approx(creep(MU_S), rel=0.01)
     else:
         assert creep(MU_S) < vmax[-1] < creep(0.3), (vmax[-1], creep(MU_S), creep(0.3))
+
+
+def test_regularisation_lowers_the_shear_band_growth():
+    """Well-posedness benchmark's isochoric shear box (I = 3.8e-4, below I_1^N): on 12 x 12
+    cells the regularised mu-i has no growing mode while plain mu(I) and the powder have;
+    on 24 x 24 the regularised growth is below half of plain mu(I)'s, which is below the
+    powder's (docs/benchmarks.md gives the rates up to 96 cells)."""
+    from benchmarks import wellposedness as WP
+
+    def sigma(name, n):
+        return WP.spectral_summary(WP.spectrum(n, 0.0, material=WP.MATERIALS[name]),
+                                   n)["sigma_max_interior"]
+
+    assert sigma("mu-i barker-gray", 12) < 1e-6 < sigma("mu-i none", 12) < sigma("powder", 12)
+    bg, none, powder = (sigma(m, 24) for m in ("mu-i barker-gray", "mu-i none", "powder"))
+    assert 0.0 < bg < 0.5 * none < none < powder, (bg, none, powder)
