@@ -30,9 +30,11 @@ from pathlib import Path
 import numpy as np
 
 from pde_powder.io import read_resume_point
+from pde_powder.physics.rheology import pressure_np
 from pde_powder.scene import load_scene
 from pde_powder.scene.builtins import T
 from pde_powder.simulation import Simulation
+from pde_powder.viz.rundata import load_run
 
 from .sensitivity import file_observables
 from .stepper_comparison import _json_safe
@@ -45,6 +47,7 @@ POWDER_DIR = Path("benchmarks/results/wall_study")
 T_END = 2 * T
 #: the observables of the table: (label, path in the record)
 ROWS = (("wall force / N", ("wall_force", "force_N")),
+        ("wall force / (sin(phi) or mu_s) sum P dA", ("wall_force", "ratio_s")),
         ("speed max / v0", ("speed_over_v0", "max")),
         ("speed mean / v0", ("speed_over_v0", "mean")),
         ("bulk speed max / v0", ("bulk_speed_over_v0", "max")),
@@ -95,13 +98,34 @@ def run_grid(grid: str, *, cells=None, t_end: float = T_END, out_dir=OUT_DIR) ->
     rec["wall_time_s_this_call"] = wall
     rec.update(measure(out))
     rec["cells_below_eps_min_end"] = file_observables(out)["cells_below_eps_min_end"]
+    lim = wall_friction_limits(out, rec["window_s"])
+    m = scene_for(cells, t_end).material
+    lim["ratio_mu_s"] = rec["wall_force"]["force_N"] / (m.mu_s * lim["pressure_force_N"])
+    lim["ratio_mu_2"] = rec["wall_force"]["force_N"] / (m.mu_2 * lim["pressure_force_N"])
+    rec["wall_force"].update(lim)
     powder = POWDER_DIR / f"as-written-{label}.json"
     rec["powder_record"] = str(powder) if powder.is_file() else None
+    rec["wall_force"]["ratio_s"] = rec["wall_force"]["ratio_mu_s"]
     rec = _json_safe(rec)
     path = out_dir / f"mu-i-{label}.json"
     path.write_text(json.dumps(rec, indent=1) + "\n", encoding="utf-8")
     print(f"mu_i_device {label}: t = {rec['t_final_s']:.4g} s -> {path}", flush=True)
     return rec
+
+
+def wall_friction_limits(path, window_s) -> dict:
+    """The moving walls' pressure force ``sum P dA`` (N, mean of the two walls, averaged over
+    the stored states in ``window_s``) and the wall force over ``mu_s`` and ``mu_2`` times
+    it: the mu(I) analogue of the powder's frictional limit ``sum P sin(phi) dA``."""
+    run = load_run(path)
+    m = run.scene.material
+    t = np.asarray(run.times)
+    sel = (t >= window_s[0] - 1e-9) & (t <= window_s[1] + 1e-9) & (t > 0)
+    P = pressure_np(run.eps[sel], m.Fr, m.eps_min, m.eps_max, m.eta, m.p, m.delta)
+    W, L, H = run.size
+    area = (W / P.shape[1]) * (H / P.shape[3])
+    return {"pressure_force_N": float(0.5 * area * (P[:, :, 0].sum() + P[:, :, -1].sum())
+                                      / max(1, P.shape[0]))}
 
 
 def _get(rec, keys):
@@ -130,6 +154,8 @@ def table(results_dir=OUT_DIR, powder_dir=POWDER_DIR) -> str:
                            ("powder", Path(powder_dir) / f"as-written-{g}.json")):
             if path.is_file():
                 recs[name, g] = json.loads(path.read_text())
+                if name == "powder":  # its frictional limit uses sin(phi)
+                    recs[name, g]["wall_force"]["ratio_s"] = recs[name, g]["wall_force"]["ratio"]
     head = ["observable (last period)"] + [f"{m} {g}" for g in ("5.6mm", "2mm")
                                            for m in ("mu-i", "powder")]
     head += ["mu-i change", "powder change"]
