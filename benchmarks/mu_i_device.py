@@ -28,11 +28,13 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from pde.solvers.base import ConvergenceError
 
-from pde_powder.io import read_resume_point
+from pde_powder.diagnostics import SimulationUnstable
+from pde_powder.io import read_output, read_resume_point
 from pde_powder.physics.rheology import pressure_np
 from pde_powder.scene import load_scene
-from pde_powder.scene.builtins import T
+from pde_powder.scene.builtins import T, V0
 from pde_powder.simulation import Simulation
 from pde_powder.viz.rundata import load_run
 
@@ -40,7 +42,7 @@ from .sensitivity import file_observables
 from .stepper_comparison import _json_safe
 from .wall_study import measure
 
-GRIDS = {"5.6mm": [5, 40, 9], "2mm": [14, 112, 26], "1mm": [28, 224, 51]}
+GRIDS = {"5.6mm": [5, 40, 9], "4mm": [7, 56, 13], "2mm": [14, 112, 26], "1mm": [28, 224, 51]}
 MATERIAL = 'material={kind="mu-i"}'
 OUT_DIR = Path("benchmarks/results/mu_i_device")
 POWDER_DIR = Path("benchmarks/results/wall_study")
@@ -89,12 +91,18 @@ def run_grid(grid: str, *, cells=None, t_end: float = T_END, out_dir=OUT_DIR) ->
             sim = Simulation(scene_for(cells, t_end), out, progress=False,
                              resume=out.is_file())
         t0 = time.perf_counter()
-        with np.errstate(all="ignore"):
-            result = sim.run()
+        try:
+            with np.errstate(all="ignore"):
+                result = sim.run()
+        except (SimulationUnstable, ConvergenceError, FloatingPointError) as exc:
+            rec.update(status="failed", reason=f"{type(exc).__name__}: {str(exc)[:300]}",
+                       wall_time_s_this_call=time.perf_counter() - t0, **_history(out))
+            return _write(out_dir / f"mu-i-{label}.json", rec)
         wall = time.perf_counter() - t0
         rec["counts"] = {k: result.info.get(k) for k in ("steps", "rejected", "picard_total",
                                                           "accepted_unconverged")
                          if k in result.info}
+    rec["status"] = "ok"
     rec["wall_time_s_this_call"] = wall
     rec.update(measure(out))
     rec["cells_below_eps_min_end"] = file_observables(out)["cells_below_eps_min_end"]
@@ -106,10 +114,28 @@ def run_grid(grid: str, *, cells=None, t_end: float = T_END, out_dir=OUT_DIR) ->
     powder = POWDER_DIR / f"as-written-{label}.json"
     rec["powder_record"] = str(powder) if powder.is_file() else None
     rec["wall_force"]["ratio_s"] = rec["wall_force"]["ratio_mu_s"]
+    return _write(out_dir / f"mu-i-{label}.json", rec)
+
+
+def _history(out: Path) -> dict:
+    """Stored times, smallest eps and largest |v| / v0 per stored state of a stopped run."""
+    storage = read_output(out)
+    try:
+        times = [float(t) for t in storage.times]
+        data = [np.asarray(f.data) for f in storage]
+    finally:
+        storage.close()
+    return {"t_final_s": times[-1], "stored_times_s": times,
+            "eps_min_per_state": [float(d[0].min()) for d in data],
+            "speed_max_over_v0_per_state": [float(np.sqrt((d[1:] ** 2).sum(0)).max()) / V0
+                                            for d in data]}
+
+
+def _write(path: Path, rec: dict) -> dict:
     rec = _json_safe(rec)
-    path = out_dir / f"mu-i-{label}.json"
     path.write_text(json.dumps(rec, indent=1) + "\n", encoding="utf-8")
-    print(f"mu_i_device {label}: t = {rec['t_final_s']:.4g} s -> {path}", flush=True)
+    print(f"mu_i_device {rec['grid']}: {rec.get('status')}, t = {rec['t_final_s']:.4g} s "
+          f"-> {path}", flush=True)
     return rec
 
 
@@ -146,25 +172,26 @@ def _change(fine, coarse) -> str:
     return f"{100.0 * (fine - coarse) / abs(fine):+.0f} %"
 
 
-def table(results_dir=OUT_DIR, powder_dir=POWDER_DIR) -> str:
-    """Markdown table: mu-i and powder per grid, and the change 5.6 mm -> 2 mm of each."""
+def table(results_dir=OUT_DIR, powder_dir=POWDER_DIR, grids=("5.6mm", "4mm", "2mm")) -> str:
+    """Markdown table: mu-i and powder per grid, and the change between neighbouring grids
+    of each ((finer - coarser) / |finer|); a failed or missing run shows "-"."""
     recs = {}
-    for g in GRIDS:
+    for g in grids:
         for name, path in (("mu-i", Path(results_dir) / f"mu-i-{g}.json"),
                            ("powder", Path(powder_dir) / f"as-written-{g}.json")):
-            if path.is_file():
-                recs[name, g] = json.loads(path.read_text())
+            rec = json.loads(path.read_text()) if path.is_file() else {}
+            if rec.get("status") == "ok":
                 if name == "powder":  # its frictional limit uses sin(phi)
-                    recs[name, g]["wall_force"]["ratio_s"] = recs[name, g]["wall_force"]["ratio"]
-    head = ["observable (last period)"] + [f"{m} {g}" for g in ("5.6mm", "2mm")
-                                           for m in ("mu-i", "powder")]
-    head += ["mu-i change", "powder change"]
+                    rec["wall_force"]["ratio_s"] = rec["wall_force"]["ratio"]
+                recs[name, g] = rec
+    pairs = list(zip(grids[:-1], grids[1:]))
+    head = (["observable (last period)"] + [f"{m} {g}" for g in grids for m in ("mu-i", "powder")]
+            + [f"{m} {a}->{b}" for a, b in pairs for m in ("mu-i", "powder")])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for label, keys in ROWS:
-        vals = {(m, g): _get(recs.get((m, g)), keys) for m in ("mu-i", "powder")
-                for g in ("5.6mm", "2mm")}
-        cells = [_fmt(vals[m, g]) for g in ("5.6mm", "2mm") for m in ("mu-i", "powder")]
-        cells += [_change(vals[m, "2mm"], vals[m, "5.6mm"]) for m in ("mu-i", "powder")]
+        vals = {(m, g): _get(recs.get((m, g)), keys) for m in ("mu-i", "powder") for g in grids}
+        cells = [_fmt(vals[m, g]) for g in grids for m in ("mu-i", "powder")]
+        cells += [_change(vals[m, b], vals[m, a]) for a, b in pairs for m in ("mu-i", "powder")]
         lines.append("| " + " | ".join([label] + cells) + " |")
     return "\n".join(lines)
 
