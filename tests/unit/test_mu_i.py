@@ -212,3 +212,26 @@ def test_no_well_posed_range_is_refused_when_packing():
     with pytest.raises(ValueError, match=r"mu_s = 0.38, mu_2 = 0.381.*mu_2 - mu_s"):
         M.pack_material(MuIMaterial(mu_2=0.381))
     assert M.pack_material(MuIMaterial(mu_2=0.381, regularisation="none"))[M.MAT_I_SWITCH] == 0
+
+
+def test_specialised_variant_compiles_the_mu_i_law():
+    """RateTerms of code KIND_MU_I: its own key, and the scene-specialised rate (the
+    material folded in as a constant) equals the fused kernel's rate bit for bit."""
+    from pde_powder.physics.rate_variants import RateTerms, specialised_rate
+
+    terms = RateTerms(code=M.KIND_MU_I)
+    assert terms.powder and terms.material == M.KIND_MU_I and terms.key.startswith("mu_i-")
+    assert RateTerms(powder=True).material == M.KIND_POWDER
+    rng = np.random.default_rng(9)
+    shape = (4, 5, 6)
+    state = np.empty((4,) + shape)
+    state[0] = 0.55 + 0.05 * rng.random(shape)
+    state[1:] = 0.1 * rng.standard_normal((3,) + shape)
+    mat = _mat()
+    kind = np.array([K.BC_WALL] * 5 + [K.BC_FREE_SURFACE], dtype=np.int64)
+    par = np.zeros((6, 7))
+    par[:, 1] = 1.0
+    par[2, 0] = 0.13
+    dx, g = np.array([0.004, 0.003, 0.005]), np.array([0.0, 0.0, -9.81])
+    np.testing.assert_array_equal(specialised_rate(terms)(state, 0.1, dx, g, mat, kind, par),
+                                  K.evolution_rate(state, 0.1, dx, g, mat, kind, par))
