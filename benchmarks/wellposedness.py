@@ -39,11 +39,9 @@ Two measurements:
    samples; ``sigma_predicted_rk4`` is ``max ln|R_RK4(lambda dt)| / dt`` over the
    spectrum, and ``base_drift`` how far the unperturbed run left its initial state.
 
-3. Materials (:data:`MATERIALS`, isochoric base only): the same spectrum for the
-   compressible mu(I) material (``kind = "mu-i"``, glass-bead defaults) without and with
-   Barker & Gray's regularisation, beside the powder. At this base (P = 2.4 kPa, shear rate
-   1/s) the inertial number is I = 3.8e-4, below the switch I_1^N = 0.019: plain mu(I) is
-   ill-posed there, the regularised branch is not, and its growth rate must not rise with n.
+3. Materials (:data:`MATERIALS`, isochoric base): the spectrum of mu(I) (glass beads) without
+   and with Barker & Gray's regularisation beside the powder's. Here I = 3.8e-4, below the
+   switch I_1^N = 0.019: plain mu(I) is ill-posed, the regularised branch is not.
 
 Reading the result: physical (ill-posed) growth is grid-dependent and dt-independent;
 numerical growth depends on dt and the stepper. The spec expects sigma_max to rise
@@ -94,8 +92,7 @@ MATERIALS = {"powder": POWDER, "mu-i none": 'material={kind="mu-i",regularisatio
 
 def make_scene(n: int, t_end: float, dt: float | None = None, stepper: str = "runge-kutta",
                material: str = POWDER):
-    """The periodic shear box on n x n x 1 cells (see the module docstring); ``material``
-    is the scene override of the material table."""
+    """The periodic shear box on n x n x 1 cells (module docstring), material ``material``."""
     ov = [f"box.size=[{BOX!r},{BOX!r},{BOX / n!r}]", f"grid.cells=[{n},{n},1]",
           "gravity=[0,0,0]", material,
           f'initial={{kind="uniform",eps={EPS0!r}}}',
@@ -259,9 +256,8 @@ def material_spectra(spec_ns, powder_rows: list) -> dict:
             summ = spectral_summary(spectrum(n, 0.0, material=override), n)
             summ["wall_s"] = time.perf_counter() - ts
             rows.append(summ)
-        out[name] = {"override": override, "spectral": rows,
-                     "ratio_per_doubling_interior": _ratios([r["sigma_max_interior"]
-                                                             for r in rows]),
+        out[name] = {"override": override, "spectral": rows, "ratio_per_doubling_interior":
+                     _ratios([r["sigma_max_interior"] for r in rows]),
                      "ratio_per_doubling_all": _ratios([r["sigma_max"] for r in rows])}
     return out
 
@@ -306,8 +302,8 @@ def run(tiny: bool = False, out_dir="benchmarks/results") -> dict:
             res["spectral"].append(summ)
             if n == n_dt:
                 spec_dt = spec
-        res["ratio_per_doubling_interior"] = _ratios([r["sigma_max_interior"]
-                                                      for r in res["spectral"]])
+        res["ratio_per_doubling_interior"] = _ratios([r["sigma_max_interior"] for r in
+                                                      res["spectral"]])
         res["ratio_per_doubling_all"] = _ratios([r["sigma_max"] for r in res["spectral"]])
         if spec_dt is None:
             spec_dt = spectrum(n_dt, div)
@@ -392,17 +388,15 @@ def plot(results: dict, path: Path) -> None:
     axes[0].set_title("semi-discrete spectrum, frozen base (dt-free)")
     axes[0].legend(fontsize=6)
     for i, (name, res) in enumerate(results.get("materials", {}).items()):
-        ns = [r["n"] for r in res["spectral"]]
-        axes[2].plot(ns, [r["sigma_max_interior"] for r in res["spectral"]], "o-",
-                     color=f"C{i + 3}", label=f"{name}: interior modes")
-        axes[2].plot(ns, [r["sigma_max"] for r in res["spectral"]], "x--", color=f"C{i + 3}",
+        ns, rows = [r["n"] for r in res["spectral"]], res["spectral"]
+        axes[2].plot(ns, [r["sigma_max_interior"] for r in rows], "o-", color=f"C{i + 3}",
+                     label=f"{name}: interior modes")
+        axes[2].plot(ns, [r["sigma_max"] for r in rows], "x--", color=f"C{i + 3}",
                      label=f"{name}: all k>=1")
-    axes[2].axhline(0.0, color="k", lw=0.6)
+    axes[2].set(xscale="log", title="isochoric base by material", xlabel="cells per side n",
+                ylabel="largest Re(lambda) (1/s)")
     axes[2].set_xscale("log", base=2)
     axes[2].set_yscale("symlog", linthresh=1.0)
-    axes[2].set_xlabel("cells per side n")
-    axes[2].set_ylabel("largest Re(lambda) (1/s)")
-    axes[2].set_title("isochoric base by material")
     axes[2].legend(fontsize=6)
     axes[1].set_xlabel("t (ms)")
     axes[1].set_ylabel("A(t) / A(0)")

@@ -17,9 +17,10 @@ pressure: with the face pressure the mean of the two cell pressures (docs/theory
 zero-gradient eps ghost at the free surface, the balance of the face pressures is met by cell
 pressures in steps of two cells, P_{k-1} = 2 (P_N + sum_{j >= k} W_j) - P_k (W_j the weight of
 cell j per unit area), with the top cell at P_N = P(eps_N). The continuous hydrostatic
-profile would creep towards such a state over many seconds through the bulk viscosity, and
-with P_N of the order of one cell's weight, which changes the stress ratio near the floor by
-O(dz / H) and I by about 8 times that (dI/I = 17 dmu at theta = 25 deg).
+profile starts with P_N at about half a cell's weight and creeps towards such a state over
+seconds through the bulk viscosity (measured: the surface speed still drifting by 1 % per
+0.2 s after 2 s); a surface pressure P_N changes the stress ratio near the floor by
+O(P_N / weight) and I by about 8 times that (dI/I = 17 dmu at theta = 25 deg).
 """
 
 import math
