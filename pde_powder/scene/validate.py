@@ -50,7 +50,6 @@ from .classes import (
     Material,
     Model,
     Plane,
-    PowderMaterial,
     Run,
     Scene,
     Wall,
@@ -58,7 +57,7 @@ from .classes import (
     plane_cell,
 )
 from .errors import SceneError
-from .validate_material import NEWTONIAN_KEYS, POWDER_KEYS, _material
+from .validate_material import MU_I_KEYS, NEWTONIAN_KEYS, POWDER_KEYS, _material
 from .validate_output import probes, wall_limit
 
 _logger = logging.getLogger("pde_powder.scene")
@@ -93,7 +92,7 @@ SCHEMA_TABLES: dict[str, tuple[str, ...]] = {
     "": TOP_KEYS,
     "box": BOX_KEYS,
     "grid": GRID_KEYS,
-    "material": tuple(dict.fromkeys(POWDER_KEYS + NEWTONIAN_KEYS)),
+    "material": tuple(dict.fromkeys(POWDER_KEYS + NEWTONIAN_KEYS + MU_I_KEYS)),
     "walls": WALL_SIDES,
     **{f"walls.{side}": WALL_KEYS for side in WALL_SIDES},
     "initial": INITIAL_KEYS,
@@ -187,7 +186,7 @@ def _walls(value: Any) -> Walls:
 def _initial(value: Any, material: Material) -> Initial:
     t = _table("initial", value, INITIAL_KEYS)
     kind = _choice("initial.kind", t.get("kind", "hydrostatic"), INITIAL_KINDS)
-    if isinstance(material, PowderMaterial):
+    if material.kind != "newtonian":  # powder and mu-i: the packing range applies
         given = "eps" in t
         eps = _in_range("initial.eps", t.get("eps", material.eps_min + 0.05), 0.0, material.eps_max,
                         hi_label=f"eps_max={_fmt(material.eps_max)}",
