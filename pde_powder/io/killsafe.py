@@ -31,9 +31,10 @@ class KillSafeStorage(pde.FileStorage):
     file; while writing they read the last committed state of it.
 
     ``hooks``: objects whose ``on_start(f, append)`` (when writing starts) and
-    ``on_write(f)`` (with every stored state and when writing ends) add to the open change
-    ``f`` of the file (e.g. :class:`~pde_powder.io.tracker_records.TrackerRecorder`), and
-    whose ``committed(path)`` runs after each committed change (e.g. a sidecar file).
+    ``on_write(f, final)`` (with every stored state and when writing ends) add to the open
+    change ``f`` of the file (e.g. :class:`~pde_powder.io.tracker_records.TrackerRecorder`),
+    and whose ``committed(path, final)`` runs after each committed change (e.g. a sidecar
+    file); ``final`` is True for the change that starts and the one that ends the writing.
     """
 
     def __init__(self, filename: str | Path, *, info: dict | None = None,
@@ -55,16 +56,17 @@ class KillSafeStorage(pde.FileStorage):
         self._stored = None  # number of committed states while writing
         self.hooks: list = []
 
-    def _run_hooks(self, f, start: bool | None = None) -> None:
+    def _run_hooks(self, f, start: bool | None = None, final: bool = False) -> None:
+        # final: the change that ends the writing (a hook that throttles catches up there)
         for hook in self.hooks:
             if start is not None and hasattr(hook, "on_start"):
                 hook.on_start(f, start)
-            hook.on_write(f)
+            hook.on_write(f, final=final or start is not None)
 
-    def _committed(self) -> None:
+    def _committed(self, final: bool = False) -> None:
         for hook in self.hooks:
             if hasattr(hook, "committed"):
-                hook.committed(self.filename)
+                hook.committed(self.filename, final=final)
 
     # -- reading -----------------------------------------------------------------
     def __len__(self) -> int:
@@ -146,8 +148,8 @@ class KillSafeStorage(pde.FileStorage):
         self._close_reader()
         with atomic.update(self.filename, keep_spare=False) as f:
             hdf_write_attributes(f, self.info)
-            self._run_hooks(f)
+            self._run_hooks(f, final=True)
         atomic.remove_side_files(self.filename)
-        self._committed()
+        self._committed(final=True)
         self._is_writing = False
         self._stored = None

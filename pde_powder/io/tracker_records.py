@@ -180,7 +180,7 @@ class TrackerRecorder:
             if name in self._floor and keep:
                 self._floor[name] = float(times[keep - 1])
 
-    def on_write(self, f: h5py.File) -> None:
+    def on_write(self, f: h5py.File, final: bool = False) -> None:
         """Called inside every change of the file: append the records not yet in it."""
         top = f.require_group(GROUP)
         for name, tracker in self.trackers.items():
@@ -231,7 +231,7 @@ class TrackerRecorder:
         if group.attrs.get("state") != state:
             group.attrs["state"] = state
 
-    def committed(self, path: Path) -> None:
+    def committed(self, path: Path, final: bool = False) -> None:
         """Called after each committed change: rewrite the CSV (at most every
         :data:`CSV_EVERY_S` s; :func:`write_csv` at the end of the run)."""
         now = time.monotonic()

@@ -17,14 +17,17 @@ of one stored time, no copy of any field value (a few hundred bytes of mapping e
 Virtual datasets need HDF5 >= 1.10, which ParaView, h5py and meshio have. py-pde's
 :class:`pde.FileStorage` ignores the group.
 
-The views are added inside the changes of the kill-safe storage (with every stored
-state); the ``.xdmf`` text is rewritten (atomically) after each of them.
+The views are added inside the changes of the kill-safe storage, and the ``.xdmf`` text is
+rewritten (atomically) after them: when writing starts and ends, and in between at most
+every :data:`SIDECAR_EVERY_S` s of wall time (:class:`XdmfWriter`).
 ``pde-powder export FILE.h5 --xdmf`` writes both for a file without them.
 """
 
 from __future__ import annotations
 
 import json
+import math
+import time
 from pathlib import Path
 from xml.sax.saxutils import escape
 
@@ -219,16 +222,34 @@ def export_xdmf(path: str | Path) -> Path:
     return write_xdmf(path)
 
 
+#: the sidecar (and the views it needs) is refreshed at most this often while a run writes
+#: (wall s); always when writing starts and ends. A killed run's sidecar may therefore list
+#: fewer states than the file holds: ``pde-powder export FILE.h5 --xdmf`` brings it up to date.
+SIDECAR_EVERY_S = 10.0
+
+
 class XdmfWriter:
     """The hook of :class:`~pde_powder.io.killsafe.KillSafeStorage` that keeps the views
-    and the sidecar up to date."""
+    and the sidecar up to date: at the first and last change of the writing, and in
+    between at most every :data:`SIDECAR_EVERY_S` s of wall time (a view and a sidecar
+    rewrite per stored state cost about as much as storing a small state)."""
 
-    def on_write(self, f: h5py.File) -> None:
-        """Add the views of the stored states (inside the storage's change)."""
-        add_views(f)
+    def __init__(self):
+        self._at = -math.inf
+        self._due = False
 
-    def committed(self, path: Path) -> None:
-        """Rewrite the sidecar."""
+    def on_write(self, f: h5py.File, final: bool = False) -> None:
+        """Add the views of the stored states (inside the storage's change) when due."""
+        now = time.monotonic()
+        self._due = final or now - self._at >= SIDECAR_EVERY_S
+        if self._due:
+            add_views(f)
+            self._at = now
+
+    def committed(self, path: Path, final: bool = False) -> None:
+        """Rewrite the sidecar when the change just committed added its views."""
+        if not (self._due or final):
+            return
         with h5py.File(path, "r") as f:
             if GROUP not in f or "points" not in f[GROUP]:
                 return
