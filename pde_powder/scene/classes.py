@@ -69,7 +69,7 @@ BACKENDS = ("numba", "numpy")
 PRESSURE_TREATMENTS = ("implicit", "explicit")
 #: run.preconditioner of the semi-implicit stepper (the registry of
 #: pde_powder.stepping.preconditioners; a test keeps the two equal)
-PRECONDITIONER_NAMES = ("amg", "jacobi", "sgs")
+PRECONDITIONER_NAMES = ("amg", "gmg", "jacobi", "sgs")
 #: run.nonlinear: how the semi-implicit stepper solves its nonlinear viscous system
 NONLINEAR_SOLVERS = ("auto", "newton", "picard")
 DEFAULT_TRACKERS = ("mass_drift", "max_speed", "instability_guard")

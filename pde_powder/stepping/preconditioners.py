@@ -278,8 +278,35 @@ class SGSPreconditioner(Preconditioner):
         return self._x.ravel().copy()
 
 
+class GMGPreconditioner(Preconditioner):
+    """One geometric multigrid V-cycle per component on the compact operator plus the
+    grad-div diagonal, with z-line Gauss-Seidel smoothing (:mod:`.multigrid`, whose
+    docstring has the design). Its setup (a few reductions of the face arrays per level)
+    is redone for every Picard iterate, as SGS's."""
+
+    name = "gmg"
+    axes = "z"  # smoothing lines: "z" (across the floor layer), "y", or "zy"
+    cycle = "V"
+    coarsest = 512  # cells of the coarsest level (sparse LU)
+
+    def update(self, eps, faces, scale, extra=None) -> None:
+        from .multigrid import build_hierarchy
+
+        extra_d = None if extra is None else self.extra_diagonal(extra)
+        periodic = np.array([self.bc_kind[2 * a] == BC_PERIODIC for a in range(3)])
+        self.hierarchy = build_hierarchy(eps, faces, scale / self.dx ** 2,
+                                         wall_factors(self.bc_kind), periodic, extra_d,
+                                         axes=self.axes, cycle=self.cycle,
+                                         coarsest=self.coarsest)
+        self.setups += 1
+
+    def apply(self, r):
+        return self.hierarchy.apply(r.reshape((3,) + self.shape)).ravel()
+
+
 PRECONDITIONERS: dict[str, type[Preconditioner]] = {
-    cls.name: cls for cls in (JacobiPreconditioner, SGSPreconditioner, AMGPreconditioner)
+    cls.name: cls for cls in (JacobiPreconditioner, SGSPreconditioner, AMGPreconditioner,
+                              GMGPreconditioner)
 }
 """dict: ``run.preconditioner`` name -> class"""
 

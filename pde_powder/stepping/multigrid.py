@@ -1,0 +1,203 @@
+"""Geometric multigrid on the structured grid for the compact momentum operator (the
+``gmg`` preconditioner).
+
+The operator is, as for ``sgs`` (:mod:`.gauss_seidel`), the 7-point compact part of the
+implicit momentum operator of each velocity component plus the diagonal of the implicit
+pressure's grad-div block: a scalar variable-coefficient reaction-diffusion operator
+whose face weights ``s_a w_a`` jump by about 1e4 between the sheared wall layers and the
+creeping bulk of the paper box.
+
+Design:
+
+- **Coarsening**: cell-centred, by pairs of cells along every axis longer than two
+  cells (an odd axis keeps a single cell at its end), until at most
+  :data:`COARSEST_CELLS` cells remain; the coarsest level is solved exactly (sparse LU).
+- **Transfer**: piecewise constant. The prolongation P copies a coarse cell's value into
+  its children; the restriction is P^T (the sum over the children).
+- **Coarse operators**: Galerkin P^T A P, with the diffusion part halved along every
+  coarsened axis. With piecewise-constant transfer the Galerkin product of a diffusion
+  operator is twice the rediscretised one on the coarse grid (each coarse face sums its
+  fine faces' weights, but the coarse cell centres are twice as far apart); the factor
+  1/2 restores it. In face-array form this is cheap and keeps the jumps where they are:
+  a coarse face's weight is half the sum of the fine weights on it, a coarse cell's
+  reaction term (eps plus the grad-div diagonal) the sum of its children's, and walls
+  keep their ghost-rule factors. Summing weights across a face (not averaging them
+  harmonically along it) is what keeps a thin low-viscosity layer from being smeared
+  into the stiff bulk.
+- **Smoother**: line Gauss-Seidel along z, the axis across the floor layer, with the
+  lines in red-black (zebra) order over (x, y) so that each colour's lines are solved in
+  parallel, each exactly (Thomas algorithm; :func:`.multigrid_kernels.line_relax`).
+  Before the coarse correction red then black, after it black then red, so that the
+  cycle is symmetric for a symmetric operator. Lines along y (across the moving walls)
+  are the same kernel on axis-swapped views (``axes="zy"`` smooths along both).
+- **Cycle**: a V-cycle (``cycle="W"``: W) from zero, one pre- and one post-smoothing
+  pass per level: a fixed linear operator, as GMRES needs.
+
+The setup is a few numpy reductions of the face arrays per level (about the cost of
+one SGS setup), so it is redone for every Picard iterate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse.linalg as spla
+
+from .gauss_seidel import diagonal_from_weights, face_weights
+from .multigrid_kernels import assemble, line_relax, residual
+
+#: the coarsest level has at most this many cells (solved by sparse LU)
+COARSEST_CELLS = 512
+
+
+def _pair_sum(arr: np.ndarray, axis: int) -> np.ndarray:
+    """Sum neighbouring pairs along ``axis`` (an odd length keeps its last entry)."""
+    n = arr.shape[axis]
+    if n % 2:
+        pad = [(0, 0)] * arr.ndim
+        pad[axis] = (0, 1)
+        arr = np.pad(arr, pad)
+    shape = arr.shape[:axis] + (arr.shape[axis] // 2, 2) + arr.shape[axis + 1:]
+    return arr.reshape(shape).sum(axis=axis + 1)
+
+
+def coarsen_axes(shape) -> tuple[bool, bool, bool]:
+    """Which axes of a level of ``shape`` (nx, ny, nz) are coarsened: those of more than
+    two cells."""
+    return tuple(n > 2 for n in shape)
+
+
+def coarse_level(react, weights, coarsened):
+    """The next level's (reaction (3, ...), (wx, wy, wz)) from this level's; rules in
+    the module docstring (the reaction is summed over the children, a coarse face's
+    weight is the sum of its fine faces', halved where its own axis is coarsened)."""
+    r = react
+    for a in range(3):
+        if coarsened[a]:
+            r = _pair_sum(r, 1 + a)
+    out = []
+    for a, w in enumerate(weights):
+        if coarsened[a]:
+            n = w.shape[1 + a] - 1
+            nc = (n + 1) // 2
+            faces = [min(2 * i, n) for i in range(nc + 1)]
+            w = 0.5 * np.take(w, faces, axis=1 + a)
+        for b in range(3):
+            if b != a and coarsened[b]:
+                w = _pair_sum(w, 1 + b)
+        out.append(np.ascontiguousarray(w))
+    return np.ascontiguousarray(r), out
+
+
+def restrict(fine: np.ndarray, coarsened) -> np.ndarray:
+    """P^T: the sum over each coarse cell's children."""
+    for a in range(3):
+        if coarsened[a]:
+            fine = _pair_sum(fine, 1 + a)
+    return fine
+
+
+def prolong_add(x: np.ndarray, coarse: np.ndarray, coarsened) -> None:
+    """``x += P coarse`` (each child gets its coarse cell's value)."""
+    c = coarse
+    for a in range(3):
+        if coarsened[a]:
+            c = np.repeat(c, 2, axis=1 + a)
+    x += c[:, :x.shape[1], :x.shape[2], :x.shape[3]]
+
+
+class Level:
+    """One level: the operator's diagonal and weights, and the smoother's work arrays."""
+
+    def __init__(self, react, weights, wall_factor, periodic):
+        self.react, self.weights = react, weights
+        self.periodic = periodic
+        self.shape = react.shape[1:]
+        d = np.empty_like(react)
+        diagonal_from_weights(np.zeros(self.shape), *weights, wall_factor, periodic, d)
+        self.d = d + react
+        self.snap = np.empty_like(react)
+        self.res = np.empty_like(react)
+        self._work = {}
+
+    def views(self, axis: str):
+        """(d, wx, wy, wz, periodic, work) for lines along ``axis`` (``"z"``, or ``"y"``
+        on axis-swapped views)."""
+        if axis not in self._work:
+            nx, ny, nz = self.shape
+            if axis == "z":
+                view = (self.d, *self.weights, self.periodic)
+                lines, length = nx * ny, nz
+            else:
+                wx, wy, wz = self.weights
+                view = (self.d.swapaxes(2, 3), wx.swapaxes(2, 3), wz.swapaxes(2, 3),
+                        wy.swapaxes(2, 3), self.periodic[[0, 2, 1]])
+                lines, length = nx * nz, ny
+            self._work[axis] = view + (np.empty((2, 3 * lines, length)),)
+        return self._work[axis]
+
+    def relax(self, x, r, axis: str, colours) -> None:
+        """Line Gauss-Seidel passes of ``colours`` along ``axis`` on x (in place)."""
+        d, wx, wy, wz, periodic, work = self.views(axis)
+        xs, snaps, rs = (x, self.snap, r) if axis == "z" else (
+            x.swapaxes(2, 3), self.snap.swapaxes(2, 3), r.swapaxes(2, 3))
+        for colour in colours:
+            np.copyto(self.snap, x)
+            line_relax(colour, xs, snaps, rs, d, wx, wy, wz, periodic, work)
+
+
+class Hierarchy:
+    """The levels of one operator and the cycle (module docstring)."""
+
+    def __init__(self, react, weights, wall_factor, periodic, axes="z", cycle="V",
+                 coarsest=COARSEST_CELLS):
+        self.axes, self.cycle = axes, cycle
+        self.levels, self.coarsened = [], []
+        periodic = np.asarray(periodic, dtype=np.bool_)
+        while True:
+            level = Level(react, weights, wall_factor, periodic)
+            self.levels.append(level)
+            coarsened = coarsen_axes(level.shape)
+            if int(np.prod(level.shape)) <= coarsest or not any(coarsened):
+                break
+            self.coarsened.append(coarsened)
+            react, weights = coarse_level(react, weights, coarsened)
+        last = self.levels[-1]
+        self.coarse_lu = [spla.splu(m.tocsc()) for m in
+                          assemble(last.d, *last.weights, last.periodic)]
+
+    def _solve_coarsest(self, r):
+        shape = r.shape[1:]
+        return np.stack([lu.solve(r[c].ravel()).reshape(shape)
+                         for c, lu in enumerate(self.coarse_lu)])
+
+    def _cycle(self, lvl: int, r: np.ndarray) -> np.ndarray:
+        if lvl == len(self.levels) - 1:
+            return self._solve_coarsest(r)
+        level = self.levels[lvl]
+        x = np.zeros_like(r)
+        for axis in self.axes:
+            level.relax(x, r, axis, (0, 1))
+        repeats = 2 if self.cycle == "W" and lvl < len(self.levels) - 2 else 1
+        for _ in range(repeats):
+            residual(x, r, level.d, *level.weights, level.periodic, level.res)
+            prolong_add(x, self._cycle(lvl + 1, restrict(level.res, self.coarsened[lvl])),
+                        self.coarsened[lvl])
+        for axis in self.axes[::-1]:
+            level.relax(x, r, axis, (1, 0))
+        return x
+
+    def apply(self, r: np.ndarray) -> np.ndarray:
+        """One cycle from zero for ``A x = r``, r (3, nx, ny, nz)."""
+        return self._cycle(0, r)
+
+
+def build_hierarchy(eps, faces, s, wall_factor, periodic, extra_diagonal=None, **kw):
+    """The :class:`Hierarchy` of the compact operator of ``faces`` (Pa s) with
+    ``s = dt / (rho_s dx^2)`` (3,), eps (nx, ny, nz) and the optional grad-div
+    diagonal (3, nx, ny, nz); ``kw``: ``axes``, ``cycle``, ``coarsest`` (of
+    :class:`Hierarchy`)."""
+    weights = [np.ascontiguousarray(w) for w in face_weights(faces, s)]
+    react = np.broadcast_to(eps, (3,) + eps.shape).astype(float)
+    if extra_diagonal is not None:
+        react = react + extra_diagonal
+    return Hierarchy(np.ascontiguousarray(react), weights, wall_factor, periodic, **kw)

@@ -1,0 +1,179 @@
+"""Kernels of the geometric multigrid (:mod:`.multigrid`) on the 7-point compact operator
+of each velocity component, with their numpy twins (``*_numpy``, used in the tests).
+
+A level's operator, for each component c (the leading axis of every array):
+
+    (A x)_p = d_p x_p - sum_{faces f of p} w_f x_{q(f)}
+
+with ``d`` the diagonal (3, nx, ny, nz) and the face weights ``wx`` (3, nx+1, ny, nz),
+``wy`` (3, nx, ny+1, nz), ``wz`` (3, nx, ny, nz+1) of
+:func:`.gauss_seidel.face_weights`; boundary faces couple nothing (their wall term is in
+``d``) except on periodic axes, where face 0 couples the first and the last cell.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import scipy.sparse as sp
+
+
+@numba.njit(cache=True, inline="always")
+def _neighbours(c, i, j, k, x, wx, wy, wz, periodic):
+    """``sum_f w_f x_q`` over the six faces of cell (i, j, k) of component c."""
+    _, nx, ny, nz = x.shape
+    s = 0.0
+    if i > 0:
+        s += wx[c, i, j, k] * x[c, i - 1, j, k]
+    elif periodic[0] and nx > 1:
+        s += wx[c, 0, j, k] * x[c, nx - 1, j, k]
+    if i < nx - 1:
+        s += wx[c, i + 1, j, k] * x[c, i + 1, j, k]
+    elif periodic[0] and nx > 1:
+        s += wx[c, 0, j, k] * x[c, 0, j, k]
+    if j > 0:
+        s += wy[c, i, j, k] * x[c, i, j - 1, k]
+    elif periodic[1] and ny > 1:
+        s += wy[c, i, 0, k] * x[c, i, ny - 1, k]
+    if j < ny - 1:
+        s += wy[c, i, j + 1, k] * x[c, i, j + 1, k]
+    elif periodic[1] and ny > 1:
+        s += wy[c, i, 0, k] * x[c, i, 0, k]
+    if k > 0:
+        s += wz[c, i, j, k] * x[c, i, j, k - 1]
+    elif periodic[2] and nz > 1:
+        s += wz[c, i, j, 0] * x[c, i, j, nz - 1]
+    if k < nz - 1:
+        s += wz[c, i, j, k + 1] * x[c, i, j, k + 1]
+    elif periodic[2] and nz > 1:
+        s += wz[c, i, j, 0] * x[c, i, j, 0]
+    return s
+
+
+@numba.njit(cache=True, parallel=True)
+def residual(x, r, d, wx, wy, wz, periodic, out):
+    """``out = r - A x`` (module docstring)."""
+    _, nx, ny, nz = x.shape
+    for task in numba.prange(3 * nx):
+        c, i = task // nx, task % nx
+        for j in range(ny):
+            for k in range(nz):
+                out[c, i, j, k] = (r[c, i, j, k] - d[c, i, j, k] * x[c, i, j, k]
+                                   + _neighbours(c, i, j, k, x, wx, wy, wz, periodic))
+
+
+@numba.njit(cache=True, parallel=True)
+def line_relax(colour, x, snap, r, d, wx, wy, wz, periodic, work):
+    """Solve every z-line (c, i, j) with ``(i + j) % 2 == colour`` exactly for its own
+    unknowns, the other lines at their values in ``snap`` (a copy of ``x`` taken before
+    this pass, so that the result does not depend on the threads even where a periodic
+    axis of odd length makes two lines of one colour neighbours); into ``x``.
+
+    The line's tridiagonal system (the z couplings; on a periodic z axis the wrap
+    coupling is taken from ``snap`` too) is solved by the Thomas algorithm, which needs
+    no pivoting here: the rows are diagonally dominant (``d`` is at least the sum of the
+    weights). ``work``: (threads-independent) scratch (2, 3 * nx * ny, nz)."""
+    _, nx, ny, nz = x.shape
+    pz = periodic[2] and nz > 1
+    for task in numba.prange(3 * nx * ny):
+        c = task // (nx * ny)
+        ij = task % (nx * ny)
+        i, j = ij // ny, ij % ny
+        if (i + j) % 2 != colour:
+            continue
+        cp, rhs = work[0, task], work[1, task]
+        for k in range(nz):
+            s = r[c, i, j, k]
+            if i > 0:
+                s += wx[c, i, j, k] * snap[c, i - 1, j, k]
+            elif periodic[0] and nx > 1:
+                s += wx[c, 0, j, k] * snap[c, nx - 1, j, k]
+            if i < nx - 1:
+                s += wx[c, i + 1, j, k] * snap[c, i + 1, j, k]
+            elif periodic[0] and nx > 1:
+                s += wx[c, 0, j, k] * snap[c, 0, j, k]
+            if j > 0:
+                s += wy[c, i, j, k] * snap[c, i, j - 1, k]
+            elif periodic[1] and ny > 1:
+                s += wy[c, i, 0, k] * snap[c, i, ny - 1, k]
+            if j < ny - 1:
+                s += wy[c, i, j + 1, k] * snap[c, i, j + 1, k]
+            elif periodic[1] and ny > 1:
+                s += wy[c, i, 0, k] * snap[c, i, 0, k]
+            if pz and k == 0:
+                s += wz[c, i, j, 0] * snap[c, i, j, nz - 1]
+            if pz and k == nz - 1:
+                s += wz[c, i, j, 0] * snap[c, i, j, 0]
+            rhs[k] = s
+        # Thomas: sub-diagonal -wz[k] (k >= 1), super-diagonal -wz[k + 1] (k < nz - 1)
+        beta = d[c, i, j, 0]
+        rhs[0] = rhs[0] / beta
+        for k in range(1, nz):
+            upper = -wz[c, i, j, k]  # super-diagonal of row k - 1 (= sub-diagonal of row k)
+            cp[k - 1] = upper / beta
+            beta = d[c, i, j, k] - upper * cp[k - 1]
+            rhs[k] = (rhs[k] - upper * rhs[k - 1]) / beta
+        x[c, i, j, nz - 1] = rhs[nz - 1]
+        for k in range(nz - 2, -1, -1):
+            rhs[k] -= cp[k] * rhs[k + 1]
+            x[c, i, j, k] = rhs[k]
+
+
+def assemble(d, wx, wy, wz, periodic) -> list[sp.csr_matrix]:
+    """The level's operator as one CSR matrix per component (C order of (nx, ny, nz))."""
+    shape = d.shape[1:]
+    n = int(np.prod(shape))
+    index = np.arange(n).reshape(shape)
+    mats = []
+    for c in range(3):
+        rows, cols, vals = [np.arange(n)], [np.arange(n)], [d[c].ravel()]
+        for a, w in enumerate((wx, wy, wz)):
+            m = shape[a]
+            inner = np.take(w[c], range(1, m), axis=a).ravel()
+            lo = np.take(index, range(0, m - 1), axis=a).ravel()
+            hi = np.take(index, range(1, m), axis=a).ravel()
+            rows += [lo, hi]
+            cols += [hi, lo]
+            vals += [-inner, -inner]
+            if periodic[a] and m > 1:
+                wrap = np.take(w[c], [0], axis=a).ravel()
+                first = np.take(index, [0], axis=a).ravel()
+                last = np.take(index, [m - 1], axis=a).ravel()
+                rows += [first, last]
+                cols += [last, first]
+                vals += [-wrap, -wrap]
+        mats.append(sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows),
+                                   np.concatenate(cols))), shape=(n, n)).tocsr())
+    return mats
+
+
+def residual_numpy(x, r, d, wx, wy, wz, periodic):
+    """Numpy twin of :func:`residual` (on the assembled matrices)."""
+    mats = assemble(d, wx, wy, wz, periodic)
+    return np.stack([r[c] - (mats[c] @ x[c].ravel()).reshape(x.shape[1:]) for c in range(3)])
+
+
+def line_relax_numpy(colour, x, r, d, wx, wy, wz, periodic):
+    """Numpy twin of :func:`line_relax` (block Jacobi on the lines of one colour with the
+    assembled matrices and a sparse direct solve); returns the new x."""
+    shape = x.shape[1:]
+    nz = shape[2]
+    mats = assemble(d, wx, wy, wz, periodic)
+    ii, jj, kk = (a.ravel() for a in np.indices(shape))
+    rows = np.flatnonzero((ii + jj) % 2 == colour)
+    line = ii * shape[1] + jj
+    out = x.copy()
+    for c in range(3):
+        A = mats[c].tocoo()
+        # couplings inside one line, without a periodic z wrap (taken explicitly; on a
+        # periodic axis of two cells the assembled matrix merges the two, so not here)
+        if periodic[2] and nz == 2:
+            raise ValueError("line_relax_numpy: a periodic z axis of 2 cells is not separable")
+        inside = (line[A.row] == line[A.col]) & (np.abs(kk[A.row] - kk[A.col]) <= 1)
+        L = sp.csr_matrix((A.data[inside], (A.row[inside], A.col[inside])), shape=A.shape)
+        rest = (mats[c] - L).tocsr()
+        rhs = r[c].ravel() - rest @ x[c].ravel()
+        sol = sp.linalg.spsolve(L[rows][:, rows].tocsc(), rhs[rows])
+        flat = out[c].reshape(-1)
+        flat[rows] = sol
+    return out
