@@ -15,7 +15,8 @@ pieces: stop one with Ctrl-C / SIGINT or SIGTERM, the file keeps every stored st
 last accepted step, and each piece's wall time and solver counts as ``segments``, which the
 JSON reports with their sum).
 ``FINE_GRID_NONLINEAR`` (``picard``, ``newton`` or ``auto``) sets ``run.nonlinear``, also
-for one piece of a resumed run.
+for one piece of a resumed run; ``FINE_GRID_PRECONDITIONER`` (a registered name, e.g.
+``sgs``) sets ``run.preconditioner``.
 
 Progress (simulated time, wall time) is printed at every stored state. Reported: wall time of the run and, apart, the warm-up (numba compile + first steps on a
 tiny grid), steps, accepted step range, Picard and GMRES totals, rejected steps, steps
@@ -74,12 +75,14 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, grid=None, t_end=No
     resume = bool(store) and resume
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
+    t0, load0 = time.perf_counter(), list(os.getloadavg())
     Simulation(_scene([2, 6, 3], T / 256), progress=False).run()  # compile (cached on disk)
     warm_up = time.perf_counter() - t0
     # FINE_GRID_NONLINEAR: run.nonlinear of this piece (a resumed piece may switch it)
     nonlinear = env.get("FINE_GRID_NONLINEAR")
     extra = [f'run.nonlinear="{nonlinear}"'] if nonlinear else []
+    preconditioner = env.get("FINE_GRID_PRECONDITIONER")
+    extra += [f'run.preconditioner="{preconditioner}"'] if preconditioner else []
     sim = Simulation(_scene(spec["grid"], spec["t_end"], *extra), store, progress=False,
                      resume=resume)
     t_start = time.perf_counter()
@@ -107,6 +110,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, grid=None, t_end=No
         "cell_size_mm": [1e3 * d for d in sim.grid.discretization], "t_end_s": spec["t_end"],
         "threads": sim.threads, "openblas_threads_env": os.environ.get("OPENBLAS_NUM_THREADS"),
         "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"), "warm_up_s": warm_up, "wall_s": res.wall_time,
+        "preconditioner": sim.scene.run.preconditioner, "nonlinear": sim.scene.run.nonlinear,
         "steps": st["steps"], "rejected": st["rejected"], "dt_min_s": st["dt_min_used"],
         "dt_max_s": st["dt_max_used"], "picard_total": st["picard_total"],
         "gmres_total": st["gmres_total"], "picard_unconverged": st["accepted_unconverged"],
@@ -133,7 +137,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, grid=None, t_end=No
           f"mass drift {out['mass_drift'] if out['mass_drift'] is not None else float('nan'):.2e}")
     # another grid or end time goes to its own file, so the 2 mm result is not overwritten
     name = os.environ.get("FINE_GRID_NAME", "fine_grid") if not tiny else "fine_grid"
-    return finish(name, out, out_dir, plot, t0=t0)
+    return finish(name, out, out_dir, plot, t0=t0, load0=load0)
 
 
 def read_output_segments(path) -> list[dict]:

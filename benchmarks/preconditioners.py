@@ -20,12 +20,13 @@ repeats, with ``os.getloadavg()`` at the start and end of each variant (the mach
 shared, so the iteration counts are the load-independent figure). Preconditioners:
 
 - ``sgs``: the stepper's block symmetric Gauss-Seidel;
-- ``gmg-z``, ``gmg-zy``, ``gmg-z-W``: :mod:`pde_powder.stepping.multigrid` with z-line,
-  z- and y-line smoothing, and a W-cycle;
+- ``gmg-z``, ``gmg-zy``, ``gmg-z-V10``: :mod:`pde_powder.stepping.multigrid` with z-line,
+  z- and y-line smoothing, and z-lines without post-smoothing;
 - ``amg``: the stepper's Ruge-Stueben AMG per component on the compact operator;
 - ``sa-rbm``: pyamg smoothed aggregation on the full assembled vector operator (viscous
   part probed column by column, grad-div blocks, stick rows) with the six rigid-body
-  modes as near-null space (node-major BSR 3x3 blocks), one V-cycle per application.
+  modes as near-null space (node-major BSR 3x3 blocks), one V-cycle per application
+  (on the first iterate's 2 mm systems only: its setup takes about 25 s there).
 
 Writes ``preconditioners.json`` and ``preconditioners.png``.
 """
@@ -37,6 +38,7 @@ import os
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -51,9 +53,9 @@ TINY_GRID = [4, 16, 6]
 
 
 class _GMG(GMGPreconditioner):
-    def __init__(self, shape, dx, bc_kind, axes="z", cycle="V", coarsest=None):
+    def __init__(self, shape, dx, bc_kind, axes="z", post=True, coarsest=None):
         super().__init__(shape, dx, bc_kind)
-        self.axes, self.cycle = axes, cycle
+        self.axes, self.post = axes, post
         if coarsest is not None:
             self.coarsest = coarsest
 
@@ -168,18 +170,25 @@ def variants(tiny: bool):
     def std(name):
         return lambda s: PRECONDITIONERS[name](tuple(s.grid), s.step.dx, s.step.kind)
 
-    def gmg(axes, cycle="V"):
-        return lambda s: _GMG(tuple(s.grid), s.step.dx, s.step.kind, axes, cycle, coarsest)
+    def gmg(axes, post=True):
+        return lambda s: _GMG(tuple(s.grid), s.step.dx, s.step.kind, axes, post, coarsest)
 
     return [("sgs", std("sgs")), ("gmg-z", gmg("z")), ("gmg-zy", gmg("zy")),
-            ("gmg-z-W", gmg("z", "W")), ("amg", std("amg")), ("sa-rbm", SARigidBody)]
+            ("gmg-z-V10", gmg("z", False)), ("amg", std("amg")), ("sa-rbm", SARigidBody)]
+
+
+def _sa_rbm_here(system, tiny: bool) -> bool:
+    """sa-rbm's setup (probing and pyamg) takes about 25 s on the 2 mm grid: measured on
+    the first Picard iterate of the 2 mm systems only (every system in tiny mode)."""
+    return tiny or (system.grid == PS.GRID_2MM and system.name.endswith("it1"))
 
 
 def measure(system, make, repeats: int) -> dict:
-    """Setup and solve of one preconditioner on one system (medians over ``repeats``)."""
+    """Setup and solve of one preconditioner on one system (medians over ``repeats``,
+    after one untimed warm-up solve: the first call loads the compiled kernels)."""
     pc = make(system)
     setups, solves, counts, x = [], [], [], None
-    for _ in range(repeats):
+    for _ in range(repeats + 1):
         t0 = time.perf_counter()
         pc.update(system.eps0, system.faces, system.scale, system.extra)
         setups.append(time.perf_counter() - t0)
@@ -194,6 +203,7 @@ def measure(system, make, repeats: int) -> dict:
                                restart=system.restart, maxiter=200, callback=callback)
         solves.append(time.perf_counter() - t0)
         counts.append(count[0])
+    setups, solves, counts = setups[1:], solves[1:], counts[1:]
     res = np.linalg.norm(system.b - system.matvec(x)) / np.linalg.norm(system.b)
     setup, solve = float(np.median(setups)), float(np.median(solves))
     its = int(np.median(counts))
@@ -223,6 +233,8 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, capture=False, refi
     for system in systems:
         ref = None
         for name, make in variants(tiny):
+            if name == "sa-rbm" and not _sa_rbm_here(system, tiny):
+                continue
             la = list(os.getloadavg())
             row = measure(system, make, repeats)
             x = row.pop("x")
@@ -238,7 +250,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, capture=False, refi
                   f"dx {row['dx_rel_sgs']:.1e}  load {la[0]:.2f}", flush=True)
     os.makedirs(out_dir, exist_ok=True)
     out = {"benchmark": "preconditioners", "tiny": bool(tiny), "machine": machine_info(),
-           "repeats": repeats, "rows": rows}
+           "repeats": repeats, "numba_threads": numba.get_num_threads(), "rows": rows}
     return finish("preconditioners", out, out_dir, plot, t0=t0, load0=load0)
 
 

@@ -30,8 +30,10 @@ Design:
   Before the coarse correction red then black, after it black then red, so that the
   cycle is symmetric for a symmetric operator. Lines along y (across the moving walls)
   are the same kernel on axis-swapped views (``axes="zy"`` smooths along both).
-- **Cycle**: a V-cycle (``cycle="W"``: W) from zero, one pre- and one post-smoothing
-  pass per level: a fixed linear operator, as GMRES needs.
+- **Cycle**: a V-cycle from zero, one pre- and (unless ``post=False``) one
+  post-smoothing pass per level: a fixed linear operator, as GMRES needs. A W-cycle
+  (the coarse correction twice without smoothing between) diverges as a preconditioner
+  here: the halved coarse operator over-corrects some modes by about 2.
 
 The setup is a few numpy reductions of the face arrays per level (about the cost of
 one SGS setup), so it is redone for every Picard iterate.
@@ -43,7 +45,8 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 from .gauss_seidel import diagonal_from_weights, face_weights
-from .multigrid_kernels import assemble, line_relax, residual
+from .multigrid_kernels import (assemble, line_factors, line_relax, prolong_add_kernel,
+                                residual, restrict_sum)
 
 #: the coarsest level has at most this many cells (solved by sparse LU)
 COARSEST_CELLS = 512
@@ -89,7 +92,8 @@ def coarse_level(react, weights, coarsened):
 
 
 def restrict(fine: np.ndarray, coarsened) -> np.ndarray:
-    """P^T: the sum over each coarse cell's children."""
+    """P^T: the sum over each coarse cell's children (numpy twin of
+    :func:`.multigrid_kernels.restrict_sum`)."""
     for a in range(3):
         if coarsened[a]:
             fine = _pair_sum(fine, 1 + a)
@@ -97,7 +101,8 @@ def restrict(fine: np.ndarray, coarsened) -> np.ndarray:
 
 
 def prolong_add(x: np.ndarray, coarse: np.ndarray, coarsened) -> None:
-    """``x += P coarse`` (each child gets its coarse cell's value)."""
+    """``x += P coarse`` (each child gets its coarse cell's value; numpy twin of
+    :func:`.multigrid_kernels.prolong_add_kernel`)."""
     c = coarse
     for a in range(3):
         if coarsened[a]:
@@ -116,41 +121,44 @@ class Level:
         diagonal_from_weights(np.zeros(self.shape), *weights, wall_factor, periodic, d)
         self.d = d + react
         self.snap = np.empty_like(react)
-        self.res = np.empty_like(react)
+        self.res, self.x, self.rhs = (np.empty_like(react) for _ in range(3))
         self._work = {}
 
     def views(self, axis: str):
-        """(d, wx, wy, wz, periodic, work) for lines along ``axis`` (``"z"``, or ``"y"``
-        on axis-swapped views)."""
+        """(wx, wy, wz, periodic, cp, ib, work) for lines along ``axis`` (``"z"``, or
+        ``"y"`` on axis-swapped views); the line factors are computed on first use."""
         if axis not in self._work:
             nx, ny, nz = self.shape
+            wx, wy, wz = self.weights
             if axis == "z":
-                view = (self.d, *self.weights, self.periodic)
+                d, view = self.d, (wx, wy, wz, self.periodic)
                 lines, length = nx * ny, nz
             else:
-                wx, wy, wz = self.weights
-                view = (self.d.swapaxes(2, 3), wx.swapaxes(2, 3), wz.swapaxes(2, 3),
-                        wy.swapaxes(2, 3), self.periodic[[0, 2, 1]])
+                d = self.d.swapaxes(2, 3)
+                view = (wx.swapaxes(2, 3), wz.swapaxes(2, 3), wy.swapaxes(2, 3),
+                        self.periodic[[0, 2, 1]])
                 lines, length = nx * nz, ny
-            self._work[axis] = view + (np.empty((2, 3 * lines, length)),)
+            cp, ib = np.empty(d.shape), np.empty(d.shape)
+            line_factors(d, view[2], cp, ib)
+            self._work[axis] = view + (cp, ib, np.empty((3 * lines, length)))
         return self._work[axis]
 
     def relax(self, x, r, axis: str, colours) -> None:
         """Line Gauss-Seidel passes of ``colours`` along ``axis`` on x (in place)."""
-        d, wx, wy, wz, periodic, work = self.views(axis)
+        wx, wy, wz, periodic, cp, ib, work = self.views(axis)
         xs, snaps, rs = (x, self.snap, r) if axis == "z" else (
             x.swapaxes(2, 3), self.snap.swapaxes(2, 3), r.swapaxes(2, 3))
         for colour in colours:
             np.copyto(self.snap, x)
-            line_relax(colour, xs, snaps, rs, d, wx, wy, wz, periodic, work)
+            line_relax(colour, xs, snaps, rs, wx, wy, wz, periodic, cp, ib, work)
 
 
 class Hierarchy:
     """The levels of one operator and the cycle (module docstring)."""
 
-    def __init__(self, react, weights, wall_factor, periodic, axes="z", cycle="V",
+    def __init__(self, react, weights, wall_factor, periodic, axes="z", post=True,
                  coarsest=COARSEST_CELLS):
-        self.axes, self.cycle = axes, cycle
+        self.axes, self.post = axes, post
         self.levels, self.coarsened = [], []
         periodic = np.asarray(periodic, dtype=np.bool_)
         while True:
@@ -161,6 +169,7 @@ class Hierarchy:
                 break
             self.coarsened.append(coarsened)
             react, weights = coarse_level(react, weights, coarsened)
+        self.factors = [tuple(2 if c else 1 for c in co) for co in self.coarsened]
         last = self.levels[-1]
         self.coarse_lu = [spla.splu(m.tocsc()) for m in
                           assemble(last.d, *last.weights, last.periodic)]
@@ -173,28 +182,29 @@ class Hierarchy:
     def _cycle(self, lvl: int, r: np.ndarray) -> np.ndarray:
         if lvl == len(self.levels) - 1:
             return self._solve_coarsest(r)
-        level = self.levels[lvl]
-        x = np.zeros_like(r)
+        level, coarse = self.levels[lvl], self.levels[lvl + 1]
+        f = self.factors[lvl]
+        x = level.x
+        x[...] = 0.0
         for axis in self.axes:
             level.relax(x, r, axis, (0, 1))
-        repeats = 2 if self.cycle == "W" and lvl < len(self.levels) - 2 else 1
-        for _ in range(repeats):
-            residual(x, r, level.d, *level.weights, level.periodic, level.res)
-            prolong_add(x, self._cycle(lvl + 1, restrict(level.res, self.coarsened[lvl])),
-                        self.coarsened[lvl])
-        for axis in self.axes[::-1]:
-            level.relax(x, r, axis, (1, 0))
+        residual(x, r, level.d, *level.weights, level.periodic, level.res)
+        restrict_sum(level.res, *f, coarse.rhs)
+        prolong_add_kernel(x, self._cycle(lvl + 1, coarse.rhs), *f)
+        if self.post:
+            for axis in self.axes[::-1]:
+                level.relax(x, r, axis, (1, 0))
         return x
 
     def apply(self, r: np.ndarray) -> np.ndarray:
-        """One cycle from zero for ``A x = r``, r (3, nx, ny, nz)."""
-        return self._cycle(0, r)
+        """One cycle from zero for ``A x = r``, r (3, nx, ny, nz) (a new array)."""
+        return self._cycle(0, np.ascontiguousarray(r)).copy()
 
 
 def build_hierarchy(eps, faces, s, wall_factor, periodic, extra_diagonal=None, **kw):
     """The :class:`Hierarchy` of the compact operator of ``faces`` (Pa s) with
     ``s = dt / (rho_s dx^2)`` (3,), eps (nx, ny, nz) and the optional grad-div
-    diagonal (3, nx, ny, nz); ``kw``: ``axes``, ``cycle``, ``coarsest`` (of
+    diagonal (3, nx, ny, nz); ``kw``: ``axes``, ``post``, ``coarsest`` (of
     :class:`Hierarchy`)."""
     weights = [np.ascontiguousarray(w) for w in face_weights(faces, s)]
     react = np.broadcast_to(eps, (3,) + eps.shape).astype(float)

@@ -63,60 +63,84 @@ def residual(x, r, d, wx, wy, wz, periodic, out):
 
 
 @numba.njit(cache=True, parallel=True)
-def line_relax(colour, x, snap, r, d, wx, wy, wz, periodic, work):
+def line_factors(d, wz, cp, ib):
+    """The Thomas factors of every z-line's tridiagonal matrix (diagonal ``d``, couplings
+    ``-wz`` inside the line; a periodic wrap is not part of it): ``cp`` the eliminated
+    super-diagonal, ``ib`` the inverse pivots, both (3, nx, ny, nz). No pivoting is
+    needed: the rows are diagonally dominant (``d`` is at least the sum of the weights)."""
+    _, nx, ny, nz = d.shape
+    for task in numba.prange(3 * nx * ny):
+        c, ij = task // (nx * ny), task % (nx * ny)
+        i, j = ij // ny, ij % ny
+        beta = d[c, i, j, 0]
+        ib[c, i, j, 0] = 1.0 / beta
+        for k in range(1, nz):
+            upper = -wz[c, i, j, k]
+            cp[c, i, j, k - 1] = upper * ib[c, i, j, k - 1]
+            beta = d[c, i, j, k] - upper * cp[c, i, j, k - 1]
+            ib[c, i, j, k] = 1.0 / beta
+        cp[c, i, j, nz - 1] = 0.0
+
+
+@numba.njit(cache=True, inline="always")
+def _add_row(rhs, w, x):
+    for k in range(rhs.size):
+        rhs[k] += w[k] * x[k]
+
+
+@numba.njit(cache=True, parallel=True)
+def line_relax(colour, x, snap, r, wx, wy, wz, periodic, cp, ib, work):
     """Solve every z-line (c, i, j) with ``(i + j) % 2 == colour`` exactly for its own
     unknowns, the other lines at their values in ``snap`` (a copy of ``x`` taken before
     this pass, so that the result does not depend on the threads even where a periodic
     axis of odd length makes two lines of one colour neighbours); into ``x``.
 
     The line's tridiagonal system (the z couplings; on a periodic z axis the wrap
-    coupling is taken from ``snap`` too) is solved by the Thomas algorithm, which needs
-    no pivoting here: the rows are diagonally dominant (``d`` is at least the sum of the
-    weights). ``work``: (threads-independent) scratch (2, 3 * nx * ny, nz)."""
+    coupling is taken from ``snap`` too) is solved with the factors ``cp, ib`` of
+    :func:`line_factors`. ``work``: scratch (3 * nx * ny, nz)."""
     _, nx, ny, nz = x.shape
-    pz = periodic[2] and nz > 1
-    for task in numba.prange(3 * nx * ny):
-        c = task // (nx * ny)
-        ij = task % (nx * ny)
-        i, j = ij // ny, ij % ny
-        if (i + j) % 2 != colour:
+    half = (ny + 1) // 2
+    px, py, pz = periodic[0] and nx > 1, periodic[1] and ny > 1, periodic[2] and nz > 1
+    for task in numba.prange(3 * nx * half):
+        c, rest = task // (nx * half), task % (nx * half)
+        i = rest // half
+        j = 2 * (rest % half) + (colour + i) % 2
+        if j >= ny:
             continue
-        cp, rhs = work[0, task], work[1, task]
+        rhs = work[task]
+        r_row = r[c, i, j]
         for k in range(nz):
-            s = r[c, i, j, k]
-            if i > 0:
-                s += wx[c, i, j, k] * snap[c, i - 1, j, k]
-            elif periodic[0] and nx > 1:
-                s += wx[c, 0, j, k] * snap[c, nx - 1, j, k]
-            if i < nx - 1:
-                s += wx[c, i + 1, j, k] * snap[c, i + 1, j, k]
-            elif periodic[0] and nx > 1:
-                s += wx[c, 0, j, k] * snap[c, 0, j, k]
-            if j > 0:
-                s += wy[c, i, j, k] * snap[c, i, j - 1, k]
-            elif periodic[1] and ny > 1:
-                s += wy[c, i, 0, k] * snap[c, i, ny - 1, k]
-            if j < ny - 1:
-                s += wy[c, i, j + 1, k] * snap[c, i, j + 1, k]
-            elif periodic[1] and ny > 1:
-                s += wy[c, i, 0, k] * snap[c, i, 0, k]
-            if pz and k == 0:
-                s += wz[c, i, j, 0] * snap[c, i, j, nz - 1]
-            if pz and k == nz - 1:
-                s += wz[c, i, j, 0] * snap[c, i, j, 0]
-            rhs[k] = s
-        # Thomas: sub-diagonal -wz[k] (k >= 1), super-diagonal -wz[k + 1] (k < nz - 1)
-        beta = d[c, i, j, 0]
-        rhs[0] = rhs[0] / beta
+            rhs[k] = r_row[k]
+        if i > 0:
+            _add_row(rhs, wx[c, i, j], snap[c, i - 1, j])
+        elif px:
+            _add_row(rhs, wx[c, 0, j], snap[c, nx - 1, j])
+        if i < nx - 1:
+            _add_row(rhs, wx[c, i + 1, j], snap[c, i + 1, j])
+        elif px:
+            _add_row(rhs, wx[c, 0, j], snap[c, 0, j])
+        if j > 0:
+            _add_row(rhs, wy[c, i, j], snap[c, i, j - 1])
+        elif py:
+            _add_row(rhs, wy[c, i, 0], snap[c, i, ny - 1])
+        if j < ny - 1:
+            _add_row(rhs, wy[c, i, j + 1], snap[c, i, j + 1])
+        elif py:
+            _add_row(rhs, wy[c, i, 0], snap[c, i, 0])
+        if pz:
+            rhs[0] += wz[c, i, j, 0] * snap[c, i, j, nz - 1]
+            rhs[nz - 1] += wz[c, i, j, 0] * snap[c, i, j, 0]
+        w_row, ib_row, cp_row, x_row = wz[c, i, j], ib[c, i, j], cp[c, i, j], x[c, i, j]
+        prev = rhs[0] * ib_row[0]
+        rhs[0] = prev
         for k in range(1, nz):
-            upper = -wz[c, i, j, k]  # super-diagonal of row k - 1 (= sub-diagonal of row k)
-            cp[k - 1] = upper / beta
-            beta = d[c, i, j, k] - upper * cp[k - 1]
-            rhs[k] = (rhs[k] - upper * rhs[k - 1]) / beta
-        x[c, i, j, nz - 1] = rhs[nz - 1]
+            prev = (rhs[k] + w_row[k] * prev) * ib_row[k]
+            rhs[k] = prev
+        nxt = rhs[nz - 1]
+        x_row[nz - 1] = nxt
         for k in range(nz - 2, -1, -1):
-            rhs[k] -= cp[k] * rhs[k + 1]
-            x[c, i, j, k] = rhs[k]
+            nxt = rhs[k] - cp_row[k] * nxt
+            x_row[k] = nxt
 
 
 def assemble(d, wx, wy, wz, periodic) -> list[sp.csr_matrix]:
@@ -177,3 +201,32 @@ def line_relax_numpy(colour, x, r, d, wx, wy, wz, periodic):
         flat = out[c].reshape(-1)
         flat[rows] = sol
     return out
+
+
+@numba.njit(cache=True, parallel=True)
+def restrict_sum(fine, f0, f1, f2, out):
+    """``out = P^T fine``: each coarse cell the sum of its children, ``f_a`` 2 on a
+    coarsened axis, else 1 (an odd axis's last coarse cell has one child)."""
+    out[...] = 0.0
+    _, nx, ny, nz = fine.shape
+    for task in numba.prange(3 * out.shape[1]):
+        c, I = task // out.shape[1], task % out.shape[1]
+        for i in range(I * f0, min(nx, I * f0 + f0)):
+            for j in range(ny):
+                J = j // f1
+                for k in range(nz):
+                    out[c, I, J, k // f2] += fine[c, i, j, k]
+
+
+@numba.njit(cache=True, parallel=True)
+def prolong_add_kernel(x, coarse, f0, f1, f2):
+    """``x += P coarse``: each cell gets its coarse cell's value (factors as
+    :func:`restrict_sum`)."""
+    _, nx, ny, nz = x.shape
+    for task in numba.prange(3 * nx):
+        c, i = task // nx, task % nx
+        I = i // f0
+        for j in range(ny):
+            J = j // f1
+            for k in range(nz):
+                x[c, i, j, k] += coarse[c, I, J, k // f2]

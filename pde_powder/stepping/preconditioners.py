@@ -286,7 +286,7 @@ class GMGPreconditioner(Preconditioner):
 
     name = "gmg"
     axes = "z"  # smoothing lines: "z" (across the floor layer), "y", or "zy"
-    cycle = "V"
+    post = True  # post-smoothing (False: V(1,0), cheaper, not symmetric)
     coarsest = 512  # cells of the coarsest level (sparse LU)
 
     def update(self, eps, faces, scale, extra=None) -> None:
@@ -296,7 +296,7 @@ class GMGPreconditioner(Preconditioner):
         periodic = np.array([self.bc_kind[2 * a] == BC_PERIODIC for a in range(3)])
         self.hierarchy = build_hierarchy(eps, faces, scale / self.dx ** 2,
                                          wall_factors(self.bc_kind), periodic, extra_d,
-                                         axes=self.axes, cycle=self.cycle,
+                                         axes=self.axes, post=self.post,
                                          coarsest=self.coarsest)
         self.setups += 1
 

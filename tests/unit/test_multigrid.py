@@ -11,8 +11,8 @@ from pde_powder.physics import viscous_ops as V
 from pde_powder.stepping import krylov
 from pde_powder.stepping.gauss_seidel import diagonal_from_weights
 from pde_powder.stepping.multigrid import build_hierarchy, coarse_level
-from pde_powder.stepping.multigrid_kernels import (line_relax, line_relax_numpy, residual,
-                                                   residual_numpy)
+from pde_powder.stepping.multigrid_kernels import (line_factors, line_relax, line_relax_numpy,
+                                                   residual, residual_numpy)
 from pde_powder.physics.wall_rules import BC_PERIODIC
 from pde_powder.stepping.preconditioners import (GMGPreconditioner, SGSPreconditioner,
                                                  compact_matrices, wall_factors)
@@ -40,8 +40,10 @@ def test_line_relax_and_residual_equal_their_twins(periodic, shape):
     r, x0 = rng.standard_normal((2, 3) + shape)
     for colour in (0, 1):
         x = x0.copy()
-        work = np.empty((2, 3 * shape[0] * shape[1], shape[2]))
-        line_relax(colour, x, x0.copy(), r, d, *w, per, work)
+        work = np.empty((3 * shape[0] * shape[1], shape[2]))
+        cp, ib = np.empty_like(d), np.empty_like(d)
+        line_factors(d, w[2], cp, ib)
+        line_relax(colour, x, x0.copy(), r, *w, per, cp, ib, work)
         ref = line_relax_numpy(colour, x0, r, d, *w, per)
         np.testing.assert_allclose(x, ref, rtol=1e-12, atol=1e-12)
     out = np.empty_like(r)
@@ -139,3 +141,24 @@ def test_gmres_with_gmg_solves_the_systems_sgs_solves():
         assert np.linalg.norm(b - matvec(x)) <= 1e-10 * np.linalg.norm(b) * 1.0001
         sols[cls.name] = x
     assert np.abs(sols["gmg"] - sols["sgs"]).max() <= 1e-8 * np.abs(sols["sgs"]).max()
+
+
+@pytest.mark.parametrize("shape", [(5, 7, 3), (4, 6, 1), (2, 9, 8)])
+def test_transfer_kernels_equal_their_twins(shape):
+    from pde_powder.stepping.multigrid import coarsen_axes, prolong_add, restrict
+    from pde_powder.stepping.multigrid_kernels import prolong_add_kernel, restrict_sum
+
+    rng = np.random.default_rng(5)
+    coarsened = coarsen_axes(shape)
+    factors = tuple(2 if c else 1 for c in coarsened)
+    fine = rng.standard_normal((3,) + shape)
+    ref = restrict(fine, coarsened)
+    out = np.full_like(ref, np.nan)
+    restrict_sum(fine, *factors, out)
+    np.testing.assert_allclose(out, ref, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(out.sum(axis=(1, 2, 3)), fine.sum(axis=(1, 2, 3)), rtol=1e-12)
+    coarse = rng.standard_normal(ref.shape)
+    x, x_ref = fine.copy(), fine.copy()
+    prolong_add_kernel(x, coarse, *factors)
+    prolong_add(x_ref, coarse, coarsened)
+    np.testing.assert_allclose(x, x_ref, rtol=1e-13, atol=1e-13)
