@@ -16,7 +16,8 @@ last accepted step, and each piece's wall time and solver counts as ``segments``
 JSON reports with their sum).
 ``FINE_GRID_NONLINEAR`` (``picard``, ``newton`` or ``auto``) sets ``run.nonlinear``, also
 for one piece of a resumed run; ``FINE_GRID_PRECONDITIONER`` (a registered name, e.g.
-``sgs``) sets ``run.preconditioner``.
+``sgs``) sets ``run.preconditioner``; ``FINE_GRID_SET`` adds further ``key=value`` scene overrides
+separated by ``;`` (e.g. ``run.picard_tol=3e-3``).
 
 Progress (simulated time, wall time) is printed at every stored state. Reported: wall time of the run and, apart, the warm-up (numba compile + first steps on a
 tiny grid), steps, accepted step range, Picard and GMRES totals, rejected steps, steps
@@ -83,6 +84,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, grid=None, t_end=No
     extra = [f'run.nonlinear="{nonlinear}"'] if nonlinear else []
     preconditioner = env.get("FINE_GRID_PRECONDITIONER")
     extra += [f'run.preconditioner="{preconditioner}"'] if preconditioner else []
+    extra += [item for item in env.get("FINE_GRID_SET", "").split(";") if item.strip()]
     sim = Simulation(_scene(spec["grid"], spec["t_end"], *extra), store, progress=False,
                      resume=resume)
     t_start = time.perf_counter()
@@ -111,6 +113,7 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, grid=None, t_end=No
         "threads": sim.threads, "openblas_threads_env": os.environ.get("OPENBLAS_NUM_THREADS"),
         "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"), "warm_up_s": warm_up, "wall_s": res.wall_time,
         "preconditioner": sim.scene.run.preconditioner, "nonlinear": sim.scene.run.nonlinear,
+        "picard_tol": sim.scene.run.picard_tol, "overrides": extra,
         "steps": st["steps"], "rejected": st["rejected"], "dt_min_s": st["dt_min_used"],
         "dt_max_s": st["dt_max_used"], "picard_total": st["picard_total"],
         "gmres_total": st["gmres_total"], "picard_unconverged": st["accepted_unconverged"],

@@ -19,47 +19,45 @@ import scipy.sparse as sp
 
 
 @numba.njit(cache=True, inline="always")
-def _neighbours(c, i, j, k, x, wx, wy, wz, periodic):
-    """``sum_f w_f x_q`` over the six faces of cell (i, j, k) of component c."""
-    _, nx, ny, nz = x.shape
-    s = 0.0
-    if i > 0:
-        s += wx[c, i, j, k] * x[c, i - 1, j, k]
-    elif periodic[0] and nx > 1:
-        s += wx[c, 0, j, k] * x[c, nx - 1, j, k]
-    if i < nx - 1:
-        s += wx[c, i + 1, j, k] * x[c, i + 1, j, k]
-    elif periodic[0] and nx > 1:
-        s += wx[c, 0, j, k] * x[c, 0, j, k]
-    if j > 0:
-        s += wy[c, i, j, k] * x[c, i, j - 1, k]
-    elif periodic[1] and ny > 1:
-        s += wy[c, i, 0, k] * x[c, i, ny - 1, k]
-    if j < ny - 1:
-        s += wy[c, i, j + 1, k] * x[c, i, j + 1, k]
-    elif periodic[1] and ny > 1:
-        s += wy[c, i, 0, k] * x[c, i, 0, k]
-    if k > 0:
-        s += wz[c, i, j, k] * x[c, i, j, k - 1]
-    elif periodic[2] and nz > 1:
-        s += wz[c, i, j, 0] * x[c, i, j, nz - 1]
-    if k < nz - 1:
-        s += wz[c, i, j, k + 1] * x[c, i, j, k + 1]
-    elif periodic[2] and nz > 1:
-        s += wz[c, i, j, 0] * x[c, i, j, 0]
-    return s
+def _sub_row(out, w, x):
+    """``out += w x`` along a row (the off-diagonal couplings enter with a minus sign)."""
+    for k in range(out.size):
+        out[k] += w[k] * x[k]
 
 
 @numba.njit(cache=True, parallel=True)
 def residual(x, r, d, wx, wy, wz, periodic, out):
-    """``out = r - A x`` (module docstring)."""
+    """``out = r - A x`` (module docstring), row by row along z (1D rows vectorise)."""
     _, nx, ny, nz = x.shape
-    for task in numba.prange(3 * nx):
-        c, i = task // nx, task % nx
-        for j in range(ny):
-            for k in range(nz):
-                out[c, i, j, k] = (r[c, i, j, k] - d[c, i, j, k] * x[c, i, j, k]
-                                   + _neighbours(c, i, j, k, x, wx, wy, wz, periodic))
+    px, py, pz = periodic[0] and nx > 1, periodic[1] and ny > 1, periodic[2] and nz > 1
+    for task in numba.prange(3 * nx * ny):
+        c, rest = task // (nx * ny), task % (nx * ny)
+        i, j = rest // ny, rest % ny
+        o, x_row, d_row, r_row, w_row = out[c, i, j], x[c, i, j], d[c, i, j], r[c, i, j], wz[c, i, j]
+        for k in range(nz):
+            o[k] = r_row[k] - d_row[k] * x_row[k]
+        for k in range(1, nz):
+            o[k] += w_row[k] * x_row[k - 1]
+            o[k - 1] += w_row[k] * x_row[k]
+        if pz:
+            o[0] += w_row[0] * x_row[nz - 1]
+            o[nz - 1] += w_row[0] * x_row[0]
+        if i > 0:
+            _sub_row(o, wx[c, i, j], x[c, i - 1, j])
+        elif px:
+            _sub_row(o, wx[c, 0, j], x[c, nx - 1, j])
+        if i < nx - 1:
+            _sub_row(o, wx[c, i + 1, j], x[c, i + 1, j])
+        elif px:
+            _sub_row(o, wx[c, 0, j], x[c, 0, j])
+        if j > 0:
+            _sub_row(o, wy[c, i, j], x[c, i, j - 1])
+        elif py:
+            _sub_row(o, wy[c, i, 0], x[c, i, ny - 1])
+        if j < ny - 1:
+            _sub_row(o, wy[c, i, j + 1], x[c, i, j + 1])
+        elif py:
+            _sub_row(o, wy[c, i, 0], x[c, i, 0])
 
 
 @numba.njit(cache=True, parallel=True)
@@ -80,12 +78,6 @@ def line_factors(d, wz, cp, ib):
             beta = d[c, i, j, k] - upper * cp[c, i, j, k - 1]
             ib[c, i, j, k] = 1.0 / beta
         cp[c, i, j, nz - 1] = 0.0
-
-
-@numba.njit(cache=True, inline="always")
-def _add_row(rhs, w, x):
-    for k in range(rhs.size):
-        rhs[k] += w[k] * x[k]
 
 
 @numba.njit(cache=True, parallel=True)
@@ -112,21 +104,21 @@ def line_relax(colour, x, snap, r, wx, wy, wz, periodic, cp, ib, work):
         for k in range(nz):
             rhs[k] = r_row[k]
         if i > 0:
-            _add_row(rhs, wx[c, i, j], snap[c, i - 1, j])
+            _sub_row(rhs, wx[c, i, j], snap[c, i - 1, j])
         elif px:
-            _add_row(rhs, wx[c, 0, j], snap[c, nx - 1, j])
+            _sub_row(rhs, wx[c, 0, j], snap[c, nx - 1, j])
         if i < nx - 1:
-            _add_row(rhs, wx[c, i + 1, j], snap[c, i + 1, j])
+            _sub_row(rhs, wx[c, i + 1, j], snap[c, i + 1, j])
         elif px:
-            _add_row(rhs, wx[c, 0, j], snap[c, 0, j])
+            _sub_row(rhs, wx[c, 0, j], snap[c, 0, j])
         if j > 0:
-            _add_row(rhs, wy[c, i, j], snap[c, i, j - 1])
+            _sub_row(rhs, wy[c, i, j], snap[c, i, j - 1])
         elif py:
-            _add_row(rhs, wy[c, i, 0], snap[c, i, ny - 1])
+            _sub_row(rhs, wy[c, i, 0], snap[c, i, ny - 1])
         if j < ny - 1:
-            _add_row(rhs, wy[c, i, j + 1], snap[c, i, j + 1])
+            _sub_row(rhs, wy[c, i, j + 1], snap[c, i, j + 1])
         elif py:
-            _add_row(rhs, wy[c, i, 0], snap[c, i, 0])
+            _sub_row(rhs, wy[c, i, 0], snap[c, i, 0])
         if pz:
             rhs[0] += wz[c, i, j, 0] * snap[c, i, j, nz - 1]
             rhs[nz - 1] += wz[c, i, j, 0] * snap[c, i, j, 0]

@@ -3,21 +3,29 @@
 The system is ``eps x - s f(x) = b`` (``s = dt / rho_s``) with the frozen-viscosity force
 ``f`` of :mod:`pde_powder.physics.viscous_ops`; with the implicit pressure the grad-div
 term of :mod:`pde_powder.physics.pressure_ops` joins it, and its component-on-component
-blocks are added to the compact operators below (``extra``). Two preconditioners, registered by name in :data:`PRECONDITIONERS`:
+blocks are added to the compact operators below (``extra``). Four preconditioners,
+registered by name in :data:`PRECONDITIONERS`:
 
 - ``jacobi``: the diagonal of the compact part of the operator;
-- ``amg``: algebraic multigrid (pyamg, classical Ruge-Stueben) on the *compact part*:
-  for each velocity component c the 7-point operator
+- ``sgs``: one block symmetric Gauss-Seidel sweep on it (:mod:`.gauss_seidel`);
+- ``gmg``: one geometric multigrid V-cycle on it with z-line smoothing (:mod:`.multigrid`);
+- ``amg``: algebraic multigrid (pyamg, classical Ruge-Stueben) on it.
 
-      eps x_c + s sum_a [w_a^+ (x_c - x_c^{+a}) + w_a^- (x_c - x_c^{-a})] / dx_a^2,
-      w_a = mu_f + [a == c] (kap_f + mu_f / 3)
+The *compact part*, for each velocity component c, is the 7-point operator
 
-  with the face viscosities (Pa s) of the current Picard iterate, i.e. the full operator
-  without the cross-derivative couplings. The three scalar problems are decoupled
-  Poisson-like problems with strongly varying coefficients (the frictional viscosity
-  varies by orders of magnitude between flowing and dead zones), where AMG keeps the
-  Krylov iteration count nearly independent of the grid while Jacobi's grows with it.
-  pyamg is a well-kept AMG implementation; writing our own multigrid would not beat it.
+    eps x_c + s sum_a [w_a^+ (x_c - x_c^{+a}) + w_a^- (x_c - x_c^{-a})] / dx_a^2,
+    w_a = mu_f + [a == c] (kap_f + mu_f / 3)
+
+with the face viscosities (Pa s) of the current Picard iterate, i.e. the full operator
+without the cross-derivative couplings: three decoupled Poisson-like problems whose
+coefficients jump by about 1e4 between the sheared wall layers and the creeping bulk.
+SGS's iterations grow with the grid; the multigrids' stay nearly flat. On the paper box
+(``python -m benchmarks preconditioners``) ``sgs`` and ``gmg`` cost about the same per
+Picard iteration on the 2 mm grid, where SGS needs 11-35 GMRES iterations, and ``gmg`` is
+about 4x cheaper on the 1 mm grid, where SGS needs up to 150; ``amg`` needs the fewest
+iterations but its setup and cycle cost several times more, and pyamg's smoothed
+aggregation with the rigid-body modes on the full vector operator (3-5 iterations)
+costs about 25 s per setup on the 2 mm grid.
 
 Boundary rows follow the ghost-cell rule of :mod:`pde_powder.physics.wall_rules` with the
 walls at rest: a ghost ``a * interior`` adds ``(1 - a) w / dx^2`` to the diagonal

@@ -19,7 +19,8 @@ One step from t to t + dt (first order in time):
 
 The linear systems ``eps x - (dt/rho_s) f_visc(x) [- grad-div] = b`` are solved
 matrix-free by restarted GMRES (the discrete operator with averaged cross derivatives is
-not symmetric) with an SGS, Jacobi or AMG preconditioner (:mod:`.preconditioners`); the operator
+not symmetric) with an SGS, Jacobi, geometric-multigrid or AMG preconditioner
+(:mod:`.preconditioners`); the operator
 is one numba pass of :mod:`pde_powder.physics.viscous_ops` plus the fused grad-div kernel.
 The GMRES is :func:`.krylov.gmres`: scipy's algorithm and stopping rule with threaded,
 fused Gram-Schmidt, faster than scipy's on the 1 mm grid for the same iterations
