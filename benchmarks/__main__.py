@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-BENCHMARKS = ("semi_implicit", "fine_grid", "kernels", "tolerance", "linear_solver", "nonlinear", "stepper_comparison", "throughput", "scaling", "reduced_terms", "stability", "wellposedness", "work_precision", "openfoam_peer", "sensitivity", "storage", "wall_study", "preconditioners")
+BENCHMARKS = ("semi_implicit", "fine_grid", "kernels", "tolerance", "linear_solver", "nonlinear", "stepper_comparison", "throughput", "scaling", "reduced_terms", "stability", "wellposedness", "work_precision", "openfoam_peer", "sensitivity", "storage", "wall_study", "preconditioners", "nonlinear_steps")
 
 
 def main(argv=None) -> int:

@@ -96,6 +96,7 @@ class System:
         opts = NonlinearOptions(**{k: v for k, v in opts.items() if k in
                                    NonlinearOptions.__dataclass_fields__})
         sim = Simulation(_scene(self.grid, T / 16), progress=False)
+        self.step_grid = sim.grid
         self.step = step = NL.ViscousStep(sim.pde, sim.grid, opts, {})
         self.state, self.t, self.dt = d["state"], float(d["t"]), float(d["dt"])
         self.scale = self.dt / step.mat[K.MAT_RHO_S]

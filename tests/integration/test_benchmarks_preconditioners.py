@@ -49,3 +49,19 @@ def test_semi_implicit_run_with_gmg_equals_the_run_with_sgs():
     v_ref = np.abs(states["sgs"][1:]).max()
     assert np.abs(states["gmg"][1:] - states["sgs"][1:]).max() < 1e-6 * v_ref
     assert np.abs(states["gmg"][0] - states["sgs"][0]).max() < 1e-9
+
+
+def test_nonlinear_steps_tiny(tmp_path):
+    """Every combination solves the captured step, and at the default picard_tol the
+    error against the tight reference solve is below 10 % of the step's change."""
+    from benchmarks import nonlinear_steps as NS
+
+    NS.run(tiny=True, out_dir=tmp_path)
+    data = json.loads((tmp_path / "nonlinear_steps.json").read_text())
+    rows = data["rows"]
+    assert len(rows) == (len(NS.PRECONDITIONERS) * len(NS.METHODS) * len(NS.GUESSES)
+                         * len(NS.TOLERANCES))
+    assert all(r["ok"] and r["iterations"] > 0 for r in rows)
+    for r in rows:
+        if r["picard_tol"] == NS.TOLERANCES[0]:
+            assert r["err_over_change"] < 0.1, r
