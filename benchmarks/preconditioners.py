@@ -16,8 +16,9 @@ stepper's tolerance (``rtol`` of the step's Picard solves, restart 10, the stepp
 :func:`~pde_powder.stepping.krylov.gmres`), solve time, time per iteration, their sum (the
 cost of a Picard iteration's linear algebra when the setup is redone every iterate), the
 relative difference of the solution from SGS's and its true residual; medians over the
-repeats, with ``os.getloadavg()`` at the start and end of each variant (the machine is
-shared, so the iteration counts are the load-independent figure). Preconditioners:
+repeats (the preconditioners take turns within each repeat), with ``os.getloadavg()``
+before each solve (the machine is shared, so the iteration counts are the load-independent
+figure). ``--only sgs,gmg-z`` and ``--match 0.4400`` select preconditioners and systems. Preconditioners:
 
 - ``sgs``: the stepper's block symmetric Gauss-Seidel;
 - ``gmg-z``, ``gmg-zy``, ``gmg-z-V10``: :mod:`pde_powder.stepping.multigrid` with z-line,
@@ -183,38 +184,54 @@ def _sa_rbm_here(system, tiny: bool) -> bool:
     return tiny or (system.grid == PS.GRID_2MM and system.name.endswith("it1"))
 
 
-def measure(system, make, repeats: int) -> dict:
-    """Setup and solve of one preconditioner on one system (medians over ``repeats``,
-    after one untimed warm-up solve: the first call loads the compiled kernels)."""
-    pc = make(system)
-    setups, solves, counts, x = [], [], [], None
+def _solve_once(system, pc):
+    """(setup s, solve s, GMRES iterations, solution, info) of one Picard iteration."""
+    t0 = time.perf_counter()
+    pc.update(system.eps0, system.faces, system.scale, system.extra)
+    setup = time.perf_counter() - t0
+    psolve = system.layers.preconditioner(pc.apply)
+    count = [0]
+
+    def callback(_):
+        count[0] += 1
+
+    t0 = time.perf_counter()
+    x, info = krylov.gmres(system.matvec, psolve, system.b, system.x0, rtol=system.rtol,
+                           restart=system.restart, maxiter=200, callback=callback)
+    return setup, time.perf_counter() - t0, count[0], x, info
+
+
+def measure(system, makes: dict, repeats: int) -> dict:
+    """Setup and solve of each preconditioner of ``makes`` (name -> factory) on one system:
+    the preconditioners take turns within each repeat (so that a change of the machine's
+    load hits them alike), after one untimed warm-up round (the first call loads the
+    compiled kernels); medians over ``repeats``. {name: row}."""
+    pcs = {name: make(system) for name, make in makes.items()}
+    samples = {name: [] for name in pcs}
     for _ in range(repeats + 1):
-        t0 = time.perf_counter()
-        pc.update(system.eps0, system.faces, system.scale, system.extra)
-        setups.append(time.perf_counter() - t0)
-        psolve = system.layers.preconditioner(pc.apply)
-        count = [0]
-
-        def callback(_):
-            count[0] += 1
-
-        t0 = time.perf_counter()
-        x, info = krylov.gmres(system.matvec, psolve, system.b, system.x0, rtol=system.rtol,
-                               restart=system.restart, maxiter=200, callback=callback)
-        solves.append(time.perf_counter() - t0)
-        counts.append(count[0])
-    setups, solves, counts = setups[1:], solves[1:], counts[1:]
-    res = np.linalg.norm(system.b - system.matvec(x)) / np.linalg.norm(system.b)
-    setup, solve = float(np.median(setups)), float(np.median(solves))
-    its = int(np.median(counts))
-    return {"setup_s": setup, "solve_s": solve, "iterations": its, "info": int(info),
-            "ms_per_iteration": 1e3 * solve / max(its, 1), "per_picard_s": setup + solve,
-            "residual": float(res), "x": x}
+        for name, pc in pcs.items():
+            la = os.getloadavg()[0]
+            samples[name].append(_solve_once(system, pc) + (la,))
+    rows = {}
+    for name, runs in samples.items():
+        runs = runs[1:]
+        x, info = runs[-1][3], runs[-1][4]
+        res = np.linalg.norm(system.b - system.matvec(x)) / np.linalg.norm(system.b)
+        setup = float(np.median([r[0] for r in runs]))
+        solve = float(np.median([r[1] for r in runs]))
+        its = int(np.median([r[2] for r in runs]))
+        rows[name] = {"setup_s": setup, "solve_s": solve, "iterations": its, "info": int(info),
+                      "ms_per_iteration": 1e3 * solve / max(its, 1),
+                      "per_picard_s": setup + solve, "residual": float(res), "x": x,
+                      "load_1min": [r[5] for r in runs]}
+    return rows
 
 
 def run(tiny: bool = False, out_dir="benchmarks/results", *, capture=False, refine=False,
-        repeats=3) -> dict:
-    """Capture (optionally) and compare; returns the dict written to the JSON."""
+        repeats=3, only=None, match="") -> dict:
+    """Capture (optionally) and compare; returns the dict written to the JSON. ``only``:
+    the preconditioners to compare (default all); ``match``: only the systems whose name
+    contains it."""
     t0, load0 = time.perf_counter(), list(os.getloadavg())
     if tiny:
         folder = Path(out_dir) / "precond-systems-tiny"
@@ -224,30 +241,29 @@ def run(tiny: bool = False, out_dir="benchmarks/results", *, capture=False, refi
     else:
         if capture or not PS.captured():
             PS.capture()
-        systems = [PS.System(p) for p in PS.captured()]
+        paths = [p for p in PS.captured() if match in p.stem]
+        systems = [PS.System(p) for p in paths]
         if refine:
-            for p in PS.captured():
+            for p in paths:
                 if p.stem.endswith("it1") and "t0.0001" not in p.stem:
                     systems.append(PS.System(data=PS.refine(p)))
     rows = []
     for system in systems:
-        ref = None
-        for name, make in variants(tiny):
-            if name == "sa-rbm" and not _sa_rbm_here(system, tiny):
-                continue
-            la = list(os.getloadavg())
-            row = measure(system, make, repeats)
+        makes = {name: make for name, make in variants(tiny)
+                 if (only is None or name in only)
+                 and (name != "sa-rbm" or _sa_rbm_here(system, tiny))}
+        measured = measure(system, makes, repeats)
+        ref = next(iter(measured.values()))["x"]
+        for name, row in measured.items():
             x = row.pop("x")
-            ref = x if ref is None else ref
             row.update(system=system.name, grid=system.grid, preconditioner=name,
-                       dx_rel_sgs=float(np.abs(x - ref).max() / max(np.abs(ref).max(), 1e-300)),
-                       load_before=la, load_after=list(os.getloadavg()))
+                       dx_rel_sgs=float(np.abs(x - ref).max() / max(np.abs(ref).max(), 1e-300)))
             rows.append(row)
             print(f"  {system.name:32s} {name:8s} {row['iterations']:4d} its  setup "
                   f"{1e3 * row['setup_s']:8.1f} ms  solve {1e3 * row['solve_s']:8.1f} ms "
                   f"({row['ms_per_iteration']:6.2f} ms/it)  per Picard "
                   f"{1e3 * row['per_picard_s']:8.1f} ms  res {row['residual']:.1e}  "
-                  f"dx {row['dx_rel_sgs']:.1e}  load {la[0]:.2f}", flush=True)
+                  f"dx {row['dx_rel_sgs']:.1e}  load {row['load_1min'][0]:.2f}", flush=True)
     os.makedirs(out_dir, exist_ok=True)
     out = {"benchmark": "preconditioners", "tiny": bool(tiny), "machine": machine_info(),
            "repeats": repeats, "numba_threads": numba.get_num_threads(), "rows": rows}
@@ -289,6 +305,10 @@ def main(argv, tiny: bool = False, out_dir="benchmarks/results") -> int:
     parser.add_argument("--capture", action="store_true", help="capture the systems first")
     parser.add_argument("--refine", action="store_true", help="add 1 mm systems")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--only", help="comma-separated preconditioners (default: all)")
+    parser.add_argument("--match", default="", help="only the systems whose name has this")
     args = parser.parse_args(argv)
-    run(tiny, out_dir, capture=args.capture, refine=args.refine, repeats=args.repeats)
+    only = None if args.only is None else set(args.only.split(","))
+    run(tiny, out_dir, capture=args.capture, refine=args.refine, repeats=args.repeats,
+        only=only, match=args.match)
     return 0

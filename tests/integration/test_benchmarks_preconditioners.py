@@ -24,7 +24,7 @@ def test_preconditioners_tiny(tmp_path):
         assert r["info"] == 0 and r["iterations"] > 0
         assert r["residual"] < 1.01e-4  # the stepper's rtol: max(1e-8, picard_tol / 10)
         assert r["dx_rel_sgs"] < 1e-3
-        assert len(r["load_before"]) == 3
+        assert len(r["load_1min"]) == 1  # one timed repeat in tiny mode
 
 
 def test_semi_implicit_run_with_gmg_equals_the_run_with_sgs():
