@@ -14,16 +14,19 @@ Design:
   :data:`COARSEST_CELLS` cells remain; the coarsest level is solved exactly (sparse LU).
 - **Transfer**: piecewise constant. The prolongation P copies a coarse cell's value into
   its children; the restriction is P^T (the sum over the children).
-- **Coarse operators**: Galerkin P^T A P, with the diffusion part halved along every
-  coarsened axis. With piecewise-constant transfer the Galerkin product of a diffusion
-  operator is twice the rediscretised one on the coarse grid (each coarse face sums its
-  fine faces' weights, but the coarse cell centres are twice as far apart); the factor
-  1/2 restores it. In face-array form this is cheap and keeps the jumps where they are:
-  a coarse face's weight is half the sum of the fine weights on it, a coarse cell's
-  reaction term (eps plus the grad-div diagonal) the sum of its children's, and walls
-  keep their ghost-rule factors. Summing weights across a face (not averaging them
-  harmonically along it) is what keeps a thin low-viscosity layer from being smeared
-  into the stiff bulk.
+- **Coarse operators**: the Galerkin product P^T A P, computed in face-array form (cheap,
+  and it keeps the jumps where they are): a coarse face's weight is the sum of the fine
+  weights on it (times :data:`COARSE_SCALE` along a coarsened axis), a coarse cell's
+  reaction term (eps plus the grad-div diagonal) the sum of its children's, and walls keep
+  their ghost-rule factors. Summing weights across a face (not averaging them harmonically
+  along it) keeps a thin low-viscosity layer from being smeared into the stiff bulk. With
+  piecewise-constant transfer the Galerkin product of a diffusion operator is twice the
+  rediscretised one (a coarse face sums its fine faces, but the coarse cell centres are
+  twice as far apart); ``COARSE_SCALE = 0.5`` would restore that, but the coarse
+  correction then over-corrects some modes by about 2 (its W-cycle diverges, and the
+  V-cycle loses the Galerkin correction's symmetry and positivity for a symmetric
+  operator). On the paper box's systems the plain product (1) needs as few or fewer
+  GMRES iterations at 2 mm and 10 % more at 1 mm, so it is the default.
 - **Smoother**: line Gauss-Seidel along z, the axis across the floor layer, with the
   lines in red-black (zebra) order over (x, y) so that each colour's lines are solved in
   parallel, each exactly (Thomas algorithm; :func:`.multigrid_kernels.line_relax`).
@@ -31,9 +34,7 @@ Design:
   cycle is symmetric for a symmetric operator. Lines along y (across the moving walls)
   are the same kernel on axis-swapped views (``axes="zy"`` smooths along both).
 - **Cycle**: a V-cycle from zero, one pre- and (unless ``post=False``) one
-  post-smoothing pass per level: a fixed linear operator, as GMRES needs. A W-cycle
-  (the coarse correction twice without smoothing between) diverges as a preconditioner
-  here: the halved coarse operator over-corrects some modes by about 2.
+  post-smoothing pass per level: a fixed linear operator, as GMRES needs.
 
 The setup is a few numpy reductions of the face arrays per level (about the cost of
 one SGS setup), so it is redone for every Picard iterate.
@@ -50,6 +51,9 @@ from .multigrid_kernels import (assemble, line_factors, line_relax, prolong_add_
 
 #: the coarsest level has at most this many cells (solved by sparse LU)
 COARSEST_CELLS = 512
+#: the factor on a coarse face's summed fine weights along a coarsened axis (module
+#: docstring; 1 is the plain Galerkin product)
+COARSE_SCALE = 1.0
 
 
 def _pair_sum(arr: np.ndarray, axis: int) -> np.ndarray:
@@ -72,7 +76,8 @@ def coarsen_axes(shape) -> tuple[bool, bool, bool]:
 def coarse_level(react, weights, coarsened):
     """The next level's (reaction (3, ...), (wx, wy, wz)) from this level's; rules in
     the module docstring (the reaction is summed over the children, a coarse face's
-    weight is the sum of its fine faces', halved where its own axis is coarsened)."""
+    weight is the sum of its fine faces', times COARSE_SCALE where its own axis is
+    coarsened)."""
     r = react
     for a in range(3):
         if coarsened[a]:
@@ -83,7 +88,7 @@ def coarse_level(react, weights, coarsened):
             n = w.shape[1 + a] - 1
             nc = (n + 1) // 2
             faces = [min(2 * i, n) for i in range(nc + 1)]
-            w = 0.5 * np.take(w, faces, axis=1 + a)
+            w = COARSE_SCALE * np.take(w, faces, axis=1 + a)
         for b in range(3):
             if b != a and coarsened[b]:
                 w = _pair_sum(w, 1 + b)

@@ -4,6 +4,7 @@ contraction against a direct sparse solve, and GMRES with it against GMRES with 
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from pde_powder.physics import fv_kernel as K
@@ -51,10 +52,13 @@ def test_line_relax_and_residual_equal_their_twins(periodic, shape):
     np.testing.assert_allclose(out, residual_numpy(x0, r, d, *w, per), rtol=1e-12, atol=1e-12)
 
 
-def test_coarse_operator_of_uniform_coefficients_is_the_rediscretised_one():
-    """Uniform weights w (s = 1/dx^2 folded in) on 8 x 8 x 8 cells: the coarse level, in
-    units of the fine cell volume (8 children), must be the operator of the 2 dx grid,
-    w / 4 per unit volume, i.e. 8 w / 4 = 2 w per coarse face; the reaction 8 eps."""
+def test_halved_coarse_operator_of_uniform_coefficients_is_the_rediscretised_one(monkeypatch):
+    """COARSE_SCALE 0.5, uniform weights w (s = 1/dx^2 folded in) on 8 x 8 x 8 cells: the
+    coarse level, in units of the fine cell volume (8 children), is the operator of the
+    2 dx grid, w / 4 per unit volume, i.e. 8 w / 4 = 2 w per coarse face; reaction 8 eps."""
+    from pde_powder.stepping import multigrid as MG
+
+    monkeypatch.setattr(MG, "COARSE_SCALE", 0.5)
     shape = (8, 8, 8)
     w = 0.7
     weights = [np.full((3,) + tuple(n + (a == b) for b, n in enumerate(shape)), w)
@@ -64,6 +68,33 @@ def test_coarse_operator_of_uniform_coefficients_is_the_rediscretised_one():
     for a in range(3):
         assert coarse[a].shape[1 + a] == 5
         np.testing.assert_allclose(coarse[a], 2 * w)
+
+
+@pytest.mark.parametrize("periodic", PERIODIC)
+def test_unscaled_coarse_operator_is_the_galerkin_product(monkeypatch, periodic):
+    """COARSE_SCALE 1: the coarse level's assembled operator equals P^T A P with the
+    piecewise-constant P as a sparse matrix, on an odd-sized grid with walls."""
+    from pde_powder.stepping import multigrid as MG
+    from pde_powder.stepping.multigrid_kernels import assemble
+
+    monkeypatch.setattr(MG, "COARSE_SCALE", 1.0)
+    rng = np.random.default_rng(7)
+    shape = (5, 7, 4)
+    per = np.array(periodic)
+    d, w = _random_level(rng, shape, periodic)
+    wall = np.full((6, 3), 2.0)
+    react = 0.1 + rng.random((3,) + shape)
+    fine = MG.Level(react, w, wall, per)
+    coarsened = MG.coarsen_axes(shape)
+    react_c, w_c = coarse_level(react, w, coarsened)
+    coarse = MG.Level(react_c, w_c, wall, per)
+    parent = np.ravel_multi_index(tuple(np.indices(shape).reshape(3, -1) // 2),
+                                  coarse.shape)
+    P = sp.csr_matrix((np.ones(parent.size), (np.arange(parent.size), parent)))
+    for c, (A, Ac) in enumerate(zip(assemble(fine.d, *fine.weights, per),
+                                    assemble(coarse.d, *coarse.weights, per))):
+        np.testing.assert_allclose((P.T @ A @ P).toarray(), Ac.toarray(), rtol=1e-12,
+                                   atol=1e-12)
 
 
 def _jump_system(shape, bcs, contrast=1e4):
