@@ -23,9 +23,9 @@ Design:
   piecewise-constant transfer the Galerkin product of a diffusion operator is twice the
   rediscretised one (a coarse face sums its fine faces, but the coarse cell centres are
   twice as far apart); ``COARSE_SCALE = 0.5`` would restore that, but the coarse
-  correction then over-corrects some modes by about 2 (its W-cycle diverges, and the
-  V-cycle loses the Galerkin correction's symmetry and positivity for a symmetric
-  operator). On the paper box's systems the plain product (1) needs as few or fewer
+  correction then over-corrects some modes by about 2 (its W-cycle diverges): unlike the
+  Galerkin correction of a symmetric positive operator, it is not an A-orthogonal
+  projection. On the paper box's systems the plain product (1) needs as few or fewer
   GMRES iterations at 2 mm and 10 % more at 1 mm, so it is the default.
 - **Smoother**: line Gauss-Seidel along z, the axis across the floor layer, with the
   lines in red-black (zebra) order over (x, y) so that each colour's lines are solved in
@@ -36,8 +36,11 @@ Design:
 - **Cycle**: a V-cycle from zero, one pre- and (unless ``post=False``) one
   post-smoothing pass per level: a fixed linear operator, as GMRES needs.
 
-The setup is a few numpy reductions of the face arrays per level (about the cost of
-one SGS setup), so it is redone for every Picard iterate.
+The setup (numpy reductions of the face arrays and the line factors, per level) takes
+a few ms to tens of ms on the 2 mm grid, against about 1 ms for SGS's; it is redone for
+every Picard iterate. A cycle costs about one matvec of the full operator, so ``gmg``
+pays where SGS needs many iterations: on the paper box it ties with SGS at 2 mm and is
+1.7-2.1x faster per Picard iteration at 1 mm (``python -m benchmarks preconditioners``).
 """
 
 from __future__ import annotations
