@@ -40,7 +40,7 @@ The setup (numpy reductions of the face arrays and the line factors, per level) 
 a few ms to tens of ms on the 2 mm grid, against about 1 ms for SGS's; it is redone for
 every Picard iterate. A cycle costs about one matvec of the full operator, so ``gmg``
 pays where SGS needs many iterations: on the paper box it ties with SGS at 2 mm and is
-1.7-2.1x faster per Picard iteration at 1 mm (``python -m benchmarks preconditioners``).
+1.6-2.4x faster per Picard iteration at 1 mm (``python -m benchmarks preconditioners``).
 """
 
 from __future__ import annotations

@@ -22,7 +22,7 @@ coefficients jump by about 1e4 between the sheared wall layers and the creeping 
 SGS's iterations grow with the grid; the multigrids' stay nearly flat. On the paper box
 (``python -m benchmarks preconditioners``) ``sgs`` and ``gmg`` cost about the same per
 Picard iteration on the 2 mm grid, where SGS needs 11-35 GMRES iterations, and ``gmg`` is
-about 4x cheaper on the 1 mm grid, where SGS needs up to 150; ``amg`` needs the fewest
+1.6-2.4x cheaper on the 1 mm grid, where SGS needs 92-152; ``amg`` needs the fewest
 iterations but its setup and cycle cost several times more, and pyamg's smoothed
 aggregation with the rigid-body modes on the full vector operator (3-5 iterations)
 costs about 25 s per setup on the 2 mm grid.
