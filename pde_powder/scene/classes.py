@@ -212,7 +212,7 @@ class Run:
     linearised pressure in the implicit solve, the step is bound by advection only;
     "explicit": bound by the acoustic limit), pressure_theta (implicit weight theta in
     [0.5, 1] of the new pressure: 1 = backward Euler, damps acoustic waves; 0.5 = Crank-
-    Nicolson, keeps them), preconditioner ("sgs" | "jacobi" | "amg"), nonlinear ("picard":
+    Nicolson, keeps them), preconditioner ("sgs" | "jacobi" | "amg" | "gmg"), nonlinear ("picard":
     frozen viscosities, Anderson-accelerated; "newton": Newton steps with the exact tangent
     of the frictional law after one Picard iteration, faster in developed flow, slower right
     after an impulsive start; "auto": Newton, backing off to Picard for 1, 2, 4, ... steps
