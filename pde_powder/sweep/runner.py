@@ -156,9 +156,10 @@ class LocalPool:
                         break
                 except (EOFError, OSError, KeyboardInterrupt):
                     break
-            if row is None or row.get("status") not in (STATUS_INTERRUPTED,):
-                row = {**(row or {}), "name": w["task"]["name"], "status": STATUS_INTERRUPTED,
-                       "error": (row or {}).get("error") or "stopped by Ctrl-C"}
+            if row is None:  # no report: the worker was stopped before it could give one
+                row = {"name": w["task"]["name"], "status": STATUS_INTERRUPTED,
+                       "error": "stopped by Ctrl-C"}
+            # a worker that finished (done or failed) just as the interrupt came keeps its row
             w["task"] = None
             report(row)
         for w in workers:

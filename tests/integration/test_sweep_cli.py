@@ -51,9 +51,9 @@ def _states(path: Path) -> int:
 def test_ctrl_c_keeps_what_finished_and_the_rerun_continues(tmp_path):
     out = tmp_path / "s"
     cmd = [sys.executable, "-m", "pde_powder.cli", "sweep", "paper-box", *SMALL,
-           # 1 s simulated (about 4 s of compute): long enough that the interrupt after the
+           # 3 s simulated (about 12 s of compute): long enough that the interrupt after the
            # third stored state cannot come after the variant's end on a fast machine
-           "--set", "run.t_end=1.0", "--vary", "material.gdot_min=1e-3,1e-2",
+           "--set", "run.t_end=3.0", "--vary", "material.gdot_min=1e-3,1e-2",
            "--out", str(out), "--jobs", "1", "--quiet"]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -72,11 +72,11 @@ def test_ctrl_c_keeps_what_finished_and_the_rerun_continues(tmp_path):
     with h5py.File(first, "r") as f:
         t_stop = f["times"][-1]
         assert json.loads(f.attrs["stop_reason"]).startswith("interrupted")
-    assert 0.02 <= t_stop < 1.0
+    assert 0.02 <= t_stop < 3.0
     again = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     rows = {r["name"]: r for r in json.loads((out / "sweep.json").read_text())["variants"]}
     assert [r["status"] for r in rows.values()] == ["done", "done"]
     assert rows["gdot_min=0.001"]["start"] == f"resumed at t = {t_stop:.6g} s"
     with h5py.File(first, "r") as f:
-        assert f["times"][-1] == pytest.approx(1.0, abs=1e-9)
+        assert f["times"][-1] == pytest.approx(3.0, abs=1e-9)
