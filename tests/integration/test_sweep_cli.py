@@ -41,8 +41,11 @@ def test_cli_sweep_table_and_exit_codes(tmp_path, capsys):
 
 
 def _states(path: Path) -> int:
+    """Stored states of a running variant's output (0 while it cannot be read). No HDF5 file
+    lock: the writer's own hooks read the file between its changes, and a locked open would
+    read as 0 until the run ends."""
     try:
-        with h5py.File(path, "r") as f:
+        with h5py.File(path, "r", locking=False) as f:
             return len(f["times"])
     except (OSError, KeyError):
         return 0
