@@ -124,8 +124,9 @@ class RateTerms:
 
 def serial_variants() -> bool:
     """True when numba runs one thread (``NUMBA_NUM_THREADS=1``, as in the tests): the
-    variants are then compiled without parallel regions, which compiles about a quarter
-    faster and runs the same loops; their files get the suffix ``_serial``."""
+    variants are then compiled without parallel regions (less to compile, the same loops,
+    and one thread gains nothing from a parallel region); their files get the suffix
+    ``_serial``."""
     return numba.config.NUMBA_NUM_THREADS <= 1
 
 

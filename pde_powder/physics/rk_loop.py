@@ -57,9 +57,10 @@ def rk4_advance(state, t0, dt, steps, dx, gravity, mat, bc_kind, bc_par):
     """Advance ``state`` (4, nx, ny, nz; eps and v in m/s) in place by ``steps`` RK4 steps
     of ``dt`` (s) from ``t0`` (s); the other arguments are the rate's (:mod:`.fv_reduced`).
 
-    Step n starts at ``t0 + n dt``, as in py-pde's fixed stepper. Returns the number of
-    steps whose new state holds a non-finite value (0 on a healthy run; the loop stops at
-    the first such step, leaving that state in ``state`` for the caller's guard).
+    Step n starts at ``t0 + n dt``, as in py-pde's fixed stepper. Returns 0 on a healthy
+    run, else the count of steps taken up to and including the first whose new state holds
+    a non-finite value (the loop stops there, leaving that state in ``state`` for the
+    caller's guard).
     """
     s = state.copy()  # contiguous (py-pde may hand over a strided view); written back at the end
     flat = s.reshape(-1)
